@@ -10,7 +10,20 @@ from ctr_core.robot import (
     wrap_angle,
 )
 
+ENV_ID = "CTRReach-v0"
+
+
+def _register_envs() -> None:
+    import gymnasium
+
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(ENV_ID, entry_point="ctr_core.env:CTRReachEnv", max_episode_steps=150)
+
+
+_register_envs()
+
 __all__ = [
+    "ENV_ID",
     "BatchResult",
     "ForwardResult",
     "InvalidJointsError",

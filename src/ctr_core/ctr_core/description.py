@@ -25,6 +25,8 @@ TUBE_FIELDS = (
     "youngs_modulus",
     "shear_modulus",
 )
+NON_NEGATIVE_FIELDS = ("inner_diameter", "straight_length", "curved_length")
+POSITIVE_FIELDS = ("outer_diameter", "youngs_modulus", "shear_modulus")
 DEFAULT_ROBOT_FILE = "table1.yaml"
 
 
@@ -149,16 +151,15 @@ def description_from_mapping(data: Any, source: str = "<mapping>") -> RobotDescr
             if field not in tube_data:
                 raise RobotDescriptionError(f"{source}: {label}: missing field '{field}'")
             values[field] = _number(tube_data[field], f"{source}: {label}: field '{field}'")
-        minimum = {"inner_diameter": 0.0, "straight_length": 0.0, "curved_length": 0.0}
-        for field in ("inner_diameter", "outer_diameter", "straight_length", "curved_length",
-                      "youngs_modulus", "shear_modulus"):
+        for field in NON_NEGATIVE_FIELDS + POSITIVE_FIELDS:
             # Zero is allowed where it is meaningful (a solid rod, a straight tube).
-            if field in minimum and values[field] < 0.0 or field not in minimum and (
-                values[field] <= 0.0
-            ):
-                rule = "must be >= 0" if field in minimum else "must be positive"
+            if field in NON_NEGATIVE_FIELDS and values[field] < 0.0:
                 raise RobotDescriptionError(
-                    f"{source}: {label}: field '{field}' {rule}, got {values[field]}"
+                    f"{source}: {label}: field '{field}' must be >= 0, got {values[field]}"
+                )
+            if field in POSITIVE_FIELDS and values[field] <= 0.0:
+                raise RobotDescriptionError(
+                    f"{source}: {label}: field '{field}' must be positive, got {values[field]}"
                 )
         if values["straight_length"] + values["curved_length"] <= 0.0:
             raise RobotDescriptionError(
@@ -182,6 +183,13 @@ def description_from_mapping(data: Any, source: str = "<mapping>") -> RobotDescr
                 f"{source}: {outer.name}: field 'inner_diameter' ({outer.inner_diameter}) must"
                 f" exceed the outer_diameter of {inner.name} ({inner.outer_diameter}):"
                 " tubes are not nested"
+            )
+        if outer.length > inner.length:
+            # Eq. 4 (L_3 + beta_3 <= L_2 + beta_2 <= L_1 + beta_1 with beta_i <= 0 ordered)
+            # has no solution at full extension otherwise.
+            raise RobotDescriptionError(
+                f"{source}: {outer.name}: field 'straight_length' + 'curved_length'"
+                f" ({outer.length}) must not exceed the length of {inner.name} ({inner.length})"
             )
     return RobotDescription(name=str(data.get("name", Path(source).stem)), tubes=tuple(tubes))
 

@@ -122,11 +122,6 @@ class Robot:
     ) -> None:
         self.description = description if description is not None else load_description()
         lengths = self.description.array("length")
-        if not (lengths[0] >= lengths[1] >= lengths[2]):
-            raise ValueError(
-                f"robot '{self.description.name}': tube lengths {lengths.tolist()} must not grow"
-                " outward (eq. 4 needs L_1 >= L_2 >= L_3)"
-            )
         for name, value in (("max_step", max_step), ("tolerance", tolerance),
                             ("grid_phase", grid_phase), ("max_phase_step", max_phase_step),
                             ("sample_step", sample_step)):

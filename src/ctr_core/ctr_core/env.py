@@ -1,0 +1,310 @@
+"""Gymnasium goal environment: reach a Cartesian goal with the concentric tube robot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ctr_core.curriculum import CurriculumKind, GoalTolerance
+from ctr_core.joints import Representation
+from ctr_core.observation import make_observation
+from ctr_core.robot import ForwardResult, Robot, load_robot
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Zero-mean Gaussian measurement noise (standard deviations, SI units); 0 disables each.
+
+    :param rotation: rotation encoder noise (rad)
+    :param extension: extension encoder noise (m)
+    :param tracking: tip tracking noise per axis (m)
+    """
+
+    rotation: float = 0.0
+    extension: float = 0.0
+    tracking: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("rotation", "extension", "tracking"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"noise std '{name}' must be finite and >= 0, got {value}")
+
+    @classmethod
+    def paper(cls) -> "SensorNoise":
+        """The paper's noise-induced set: 1 deg rotation encoder, extension through a gear
+        ratio of 0.001 (0.001 x 1 deg), 0.8 mm tracking (EM tracker precision)."""
+        return cls(rotation=math.radians(1.0), extension=0.001 * math.radians(1.0),
+                   tracking=0.8e-3)
+
+    @classmethod
+    def from_option(cls, option: "SensorNoise | str | dict | None") -> "SensorNoise":
+        """``None``/``"none"``, ``"paper"``, a dict of stds, or an instance."""
+        if option is None or option == "none":
+            return cls()
+        if option == "paper":
+            return cls.paper()
+        if isinstance(option, cls):
+            return option
+        if isinstance(option, dict):
+            unknown = set(option) - {"rotation", "extension", "tracking"}
+            if unknown:
+                raise ValueError(f"unknown noise field(s) {sorted(unknown)}")
+            return cls(**{key: float(value) for key, value in option.items()})
+        raise ValueError(f"noise must be None, 'none', 'paper' or a dict of stds, got {option!r}")
+
+    @property
+    def enabled(self) -> bool:
+        return self.rotation > 0.0 or self.extension > 0.0 or self.tracking > 0.0
+
+
+class CTRReachEnv(gym.Env):
+    """Place the tip of a three-tube concentric tube robot at a Cartesian goal.
+
+    ## Description
+    The MDP of the paper (Iyengar et al., goal-based curriculum): the agent changes the six
+    joints by small increments; the robot is the torsionally compliant model of ``ctr_core``,
+    moved by quasi-static continuation (it can snap; ``info["snapped"]`` says when). Goals are
+    tip positions of uniformly sampled valid joints (minimum-energy equilibrium).
+
+    ## Action Space
+    ``Box(-1, 1, (6,))``, scaled to joint increments (eq. 6):
+
+    | index | action                 | unit at +1                   |
+    |-------|------------------------|------------------------------|
+    | 0-2   | delta beta_1..3        | ``max_extension_step`` (m)   |
+    | 3-5   | delta alpha_1..3       | ``max_rotation_step`` (rad)  |
+
+    The new joints are projected onto the valid joint space (eqs. 3-4).
+
+    ## Observation Space
+    Goal-env ``Dict``:
+
+    | key             | content                                                | unit    |
+    |-----------------|--------------------------------------------------------|---------|
+    | `observation`   | cos alpha_i, sin alpha_i, beta_i per tube (eq. 1, in   | -, m    |
+    |                 | the chosen representation), then the goal tolerance    | m       |
+    | `achieved_goal` | measured tip position                                  | m       |
+    | `desired_goal`  | goal position                                          | m       |
+
+    The goal error of eq. 5 is formed from the two goals by
+    :func:`ctr_core.observation.policy_input`, so hindsight relabelling keeps it consistent.
+
+    ## Rewards
+    Sparse (eq. 7): 0 if ``||achieved - desired|| <= delta(t)``, else -1, with ``delta(t)`` the
+    curriculum tolerance in force when the step was taken (``info["goal_tolerance"]``).
+
+    ## Starting State
+    Full extension at the first reset; later episodes start where the robot is, unless
+    ``resample_start`` (then uniformly sampled valid joints). ``reset(options=...)`` accepts
+    ``{"joints": q}`` and ``{"goal": xyz}``.
+
+    ## Episode End
+    Terminated when the measured tip is within the tolerance; truncated by the
+    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``).
+
+    ## Arguments
+    ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
+    | ``"linear"`` | ``"decay"``), ``initial_tolerance`` (20 mm), ``final_tolerance`` (1 mm),
+    ``curriculum_steps`` (N_ts, 200,000), ``curriculum_step_scale`` (curriculum steps per env
+    step: the number of vectorised envs, so the schedule follows the total step count),
+    ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
+    ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``resample_start``,
+    ``robot_file`` or ``robot``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        representation: Representation | str = Representation.EGOCENTRIC,
+        curriculum: CurriculumKind | str = CurriculumKind.DECAY,
+        initial_tolerance: float = 0.020,
+        final_tolerance: float = 0.001,
+        curriculum_steps: int = 200_000,
+        curriculum_step_scale: int = 1,
+        noise: SensorNoise | str | dict | None = None,
+        max_extension_step: float = 1e-3,
+        max_rotation_step: float = math.radians(5.0),
+        resample_start: bool = False,
+        robot_file: str | Path | None = None,
+        robot: Robot | None = None,
+    ) -> None:
+        super().__init__()
+        self.representation = Representation(representation)
+        self.tolerance_schedule = GoalTolerance(curriculum, initial_tolerance, final_tolerance,
+                                                curriculum_steps)
+        if int(curriculum_step_scale) != curriculum_step_scale or curriculum_step_scale < 1:
+            raise ValueError(
+                f"curriculum_step_scale must be a positive integer, got {curriculum_step_scale}"
+            )
+        for name, value in (("max_extension_step", max_extension_step),
+                            ("max_rotation_step", max_rotation_step)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be positive, got {value}")
+        self.curriculum_step_scale = int(curriculum_step_scale)
+        self.noise = SensorNoise.from_option(noise)
+        self.action_scale = np.array([max_extension_step] * 3 + [max_rotation_step] * 3)
+        self.resample_start = bool(resample_start)
+        self.robot = robot if robot is not None else load_robot(robot_file)
+        self.curriculum_step = 0
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        # The tip never leaves the ball of tube 1's length; features are bounded likewise.
+        reach = float(self.robot.lengths[0]) + 0.01
+        goal_space = spaces.Box(-reach, reach, shape=(3,), dtype=np.float32)
+        feature_bound = np.array([1.0, 1.0, reach] * 3 + [1.0], dtype=np.float32)
+        self.observation_space = spaces.Dict({
+            "observation": spaces.Box(-feature_bound, feature_bound, dtype=np.float32),
+            "achieved_goal": goal_space,
+            "desired_goal": goal_space,
+        })
+        self._state: ForwardResult | None = None
+        self.goal = np.zeros(3)
+        self.goal_joints = np.zeros(6)
+
+    # Curriculum -----------------------------------------------------------------------------
+
+    @property
+    def goal_tolerance(self) -> float:
+        """Tolerance (m) in force now."""
+        return self.tolerance_schedule(self.curriculum_step)
+
+    def set_curriculum_step(self, step: int) -> None:
+        """Synchronise the curriculum with the total step count of a training run."""
+        if step < 0:
+            raise ValueError(f"curriculum step must be >= 0, got {step}")
+        self.curriculum_step = int(step)
+
+    # Goal-env API ---------------------------------------------------------------------------
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
+                       info: dict | list | np.ndarray) -> np.ndarray | float:
+        """Eq. 7, vectorised over leading axes; the tolerance comes from ``info`` (the one in
+        force when each transition was collected)."""
+        distance = np.linalg.norm(np.asarray(achieved_goal, dtype=np.float64)
+                                  - np.asarray(desired_goal, dtype=np.float64), axis=-1)
+        if isinstance(info, dict):
+            tolerance = info["goal_tolerance"]
+        else:
+            tolerance = np.array([item["goal_tolerance"] for item in np.ravel(info)],
+                                 dtype=np.float64).reshape(np.shape(distance))
+        return -(distance > tolerance).astype(np.float32)
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Replace the desired goal (m) without resetting, e.g. to stream a path."""
+        goal = np.asarray(goal, dtype=float)
+        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+            raise ValueError(f"goal must be 3 finite coordinates (m), got {goal!r}")
+        self.goal = goal.copy()
+
+    @property
+    def joints(self) -> np.ndarray:
+        """True joints of the simulated robot."""
+        return self._require_state().joints.copy()
+
+    @property
+    def tip(self) -> np.ndarray:
+        """True tip position (m)."""
+        return self._require_state().position.copy()
+
+    def _require_state(self) -> ForwardResult:
+        if self._state is None:
+            raise RuntimeError("call reset() first")
+        return self._state
+
+    def _sample_goal(self) -> None:
+        while True:
+            joints = self.robot.sample_joints(self.np_random)
+            result = self.robot.forward(joints)
+            if result.converged:
+                self.goal_joints = joints
+                self.goal = result.position.copy()
+                return
+
+    def _measure(self) -> tuple[np.ndarray, np.ndarray]:
+        state = self._require_state()
+        joints = state.joints
+        tip = state.position
+        if self.noise.enabled:
+            noise = self.np_random.normal(size=9)
+            joints = joints + np.concatenate([noise[:3] * self.noise.extension,
+                                              noise[3:6] * self.noise.rotation])
+            tip = tip + noise[6:9] * self.noise.tracking
+        return joints, tip
+
+    def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
+        joints, tip = self._measure()
+        return make_observation(joints, tip, self.goal, tolerance, self.representation)
+
+    def _info(self, observation: dict[str, np.ndarray], tolerance: float, snapped: bool,
+              converged: bool) -> dict[str, Any]:
+        info = {
+            "error": float(np.linalg.norm(self._require_state().position - self.goal)),
+            "measured_error": float(np.linalg.norm(
+                observation["achieved_goal"].astype(np.float64) - self.goal)),
+            "goal_tolerance": float(tolerance),
+            "snapped": bool(snapped),
+            "converged": bool(converged),
+        }
+        # Success is exactly the zero reward of what the policy observed.
+        info["is_success"] = bool(self.compute_reward(observation["achieved_goal"],
+                                                      observation["desired_goal"], info) == 0.0)
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"joints", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
+        start = None
+        if "joints" in options:
+            start = np.asarray(options["joints"], dtype=float)
+            if not self.robot.is_valid(start):
+                raise ValueError(f"reset joints {start.tolist()} are not valid (eqs. 3-4)")
+        elif self._state is None or seed is not None:
+            # A seeded reset restarts robot and curriculum, so that it is reproducible (a
+            # training run re-synchronises the curriculum with set_curriculum_step).
+            start = self.robot.home_joints
+            if seed is not None:
+                self.curriculum_step = 0
+        elif self.resample_start:
+            start = self.robot.sample_joints(self.np_random)
+        if start is not None:
+            state = self.robot.forward(start)
+            if not state.converged:
+                raise RuntimeError(f"no equilibrium found for start joints {start.tolist()}")
+            self._state = state
+        if "goal" in options:
+            self.set_goal(options["goal"])
+        else:
+            self._sample_goal()
+        tolerance = self.goal_tolerance
+        observation = self._observation(tolerance)
+        return observation, self._info(observation, tolerance, False, True)
+
+    def step(self, action: np.ndarray):
+        state = self._require_state()
+        action = np.asarray(action, dtype=float)
+        if action.shape != (6,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be 6 finite numbers, got {action!r}")
+        target = self.robot.clip(state.joints + np.clip(action, -1.0, 1.0) * self.action_scale)
+        result = self.robot.forward(target, warm_start=state.base_torsion)
+        if result.converged:
+            # A step the model cannot solve leaves the robot where it was.
+            self._state = result
+        self.curriculum_step += self.curriculum_step_scale
+        tolerance = self.goal_tolerance
+        observation = self._observation(tolerance)
+        info = self._info(observation, tolerance, result.snapped, result.converged)
+        reward = 0.0 if info["is_success"] else -1.0
+        return observation, reward, info["is_success"], False, info

@@ -1,0 +1,46 @@
+"""Joint representations: proprioceptive (absolute) and egocentric (relative, eqs. 11-13), and
+the trigonometric form of eq. 1 that the learned controller sees."""
+
+from __future__ import annotations
+
+from enum import Enum
+
+import numpy as np
+
+
+class Representation(str, Enum):
+    PROPRIOCEPTIVE = "proprioceptive"
+    EGOCENTRIC = "egocentric"
+
+
+def to_relative(joints: np.ndarray) -> np.ndarray:
+    """Absolute (beta_1..3, alpha_1..3) to egocentric (eqs. 11-12): each tube relative to the
+    next inner one, tube 1 relative to the base. Works on (..., 6) arrays."""
+    joints = np.asarray(joints, dtype=float)
+    relative = joints.copy()
+    relative[..., 1:3] = joints[..., 1:3] - joints[..., 0:2]
+    relative[..., 4:6] = joints[..., 4:6] - joints[..., 3:5]
+    return relative
+
+
+def to_absolute(relative: np.ndarray) -> np.ndarray:
+    """Egocentric to absolute by cumulative sums (eq. 13). Works on (..., 6) arrays."""
+    relative = np.asarray(relative, dtype=float)
+    joints = relative.copy()
+    joints[..., 0:3] = np.cumsum(relative[..., 0:3], axis=-1)
+    joints[..., 3:6] = np.cumsum(relative[..., 3:6], axis=-1)
+    return joints
+
+
+def joint_features(joints: np.ndarray, representation: Representation | str) -> np.ndarray:
+    """Trigonometric joint features gamma_1..3 of eq. 1, (cos alpha_i, sin alpha_i, beta_i) per
+    tube (tube 1 first), in the chosen representation. Works on (..., 6) arrays -> (..., 9)."""
+    representation = Representation(representation)
+    joints = np.asarray(joints, dtype=float)
+    if representation is Representation.EGOCENTRIC:
+        joints = to_relative(joints)
+    features = np.empty(joints.shape[:-1] + (9,))
+    features[..., 0::3] = np.cos(joints[..., 3:6])
+    features[..., 1::3] = np.sin(joints[..., 3:6])
+    features[..., 2::3] = joints[..., 0:3]
+    return features

@@ -1,0 +1,78 @@
+"""Observations of the reaching task, shared by the gym env, the policy runtime and the ROS
+policy node: one place builds the goal-env dict, one place turns it into the state of eq. 5.
+
+The dict keeps only what hindsight relabelling must not make stale apart: the goal error is
+*not* stored in ``observation`` but formed from ``achieved_goal`` and ``desired_goal`` whenever
+the policy input is built, so a relabelled goal changes the error the policy sees, too. The
+tolerance in ``observation`` is the one in force when the transition was collected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ctr_core.joints import Representation, joint_features
+
+OBSERVATION_SIZE = 10  # gamma_1..3 (9) and the goal tolerance
+POLICY_INPUT_SIZE = 13  # eq. 5: gamma_1..3 (9), achieved - desired (3), tolerance (1)
+
+
+@dataclass(frozen=True)
+class InputScaling:
+    """Fixed scales that bring the state of eq. 5 to order one for the networks.
+
+    :param extension: metres per unit of the beta features
+    :param error: metres per unit of the goal-error features
+    :param tolerance: metres per unit of the tolerance feature
+    """
+
+    extension: float = 0.1
+    error: float = 0.01
+    tolerance: float = 0.01
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def make_observation(
+    joints: np.ndarray,
+    achieved_goal: np.ndarray,
+    desired_goal: np.ndarray,
+    tolerance: float,
+    representation: Representation | str,
+) -> dict[str, np.ndarray]:
+    """The goal-env observation dict (SI units, float32).
+
+    :param joints: measured joints (beta_1..3 m, alpha_1..3 rad)
+    :param achieved_goal: measured tip position (m)
+    :param desired_goal: goal position (m)
+    :param tolerance: goal tolerance in force (m)
+    :param representation: joint representation of the features
+    """
+    observation = np.empty(OBSERVATION_SIZE, dtype=np.float32)
+    observation[:9] = joint_features(joints, representation)
+    observation[9] = tolerance
+    return {
+        "observation": observation,
+        "achieved_goal": np.asarray(achieved_goal, dtype=np.float32).copy(),
+        "desired_goal": np.asarray(desired_goal, dtype=np.float32).copy(),
+    }
+
+
+def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling) -> np.ndarray:
+    """State of eq. 5, scaled: gamma (extensions / scale), (achieved - desired) / scale,
+    tolerance / scale. Works on single observations and on batches (leading axes).
+
+    ``ctr_core.training_utils.GoalErrorExtractor`` is the torch twin used during training; the
+    tests check they agree.
+    """
+    base = np.asarray(observation["observation"], dtype=np.float32)
+    error = (np.asarray(observation["achieved_goal"], dtype=np.float32)
+             - np.asarray(observation["desired_goal"], dtype=np.float32))
+    features = base[..., :9].copy()
+    features[..., 2::3] /= scaling.extension
+    return np.concatenate(
+        [features, error / scaling.error, base[..., 9:10] / scaling.tolerance], axis=-1
+    ).astype(np.float32)
