@@ -14,6 +14,7 @@ from gymnasium import spaces
 from ctr_core.curriculum import CurriculumKind, GoalTolerance
 from ctr_core.joints import Representation
 from ctr_core.observation import make_observation
+from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
 
 
@@ -190,14 +191,12 @@ class CTRReachEnv(gym.Env):
                        info: dict | list | np.ndarray) -> np.ndarray | float:
         """Eq. 7, vectorised over leading axes; the tolerance comes from ``info`` (the one in
         force when each transition was collected)."""
-        distance = np.linalg.norm(np.asarray(achieved_goal, dtype=np.float64)
-                                  - np.asarray(desired_goal, dtype=np.float64), axis=-1)
         if isinstance(info, dict):
             tolerance = info["goal_tolerance"]
         else:
             tolerance = np.array([item["goal_tolerance"] for item in np.ravel(info)],
-                                 dtype=np.float64).reshape(np.shape(distance))
-        return -(distance > tolerance).astype(np.float32)
+                                 dtype=np.float64).reshape(np.shape(achieved_goal)[:-1])
+        return sparse_reward(achieved_goal, desired_goal, tolerance)
 
     def set_goal(self, goal: np.ndarray) -> None:
         """Replace the desired goal (m) without resetting, e.g. to stream a path."""

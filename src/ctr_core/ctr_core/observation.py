@@ -63,16 +63,16 @@ def make_observation(
 
 def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling) -> np.ndarray:
     """State of eq. 5, scaled: gamma (extensions / scale), (achieved - desired) / scale,
-    tolerance / scale. Works on single observations and on batches (leading axes).
+    tolerance / scale, in float64. Works on single observations and on batches (leading axes).
 
     ``ctr_core.training_utils.GoalErrorExtractor`` is the torch twin used during training; the
     tests check they agree.
     """
-    base = np.asarray(observation["observation"], dtype=np.float32)
-    error = (np.asarray(observation["achieved_goal"], dtype=np.float32)
-             - np.asarray(observation["desired_goal"], dtype=np.float32))
+    base = np.asarray(observation["observation"], dtype=np.float64)
+    error = (np.asarray(observation["achieved_goal"], dtype=np.float64)
+             - np.asarray(observation["desired_goal"], dtype=np.float64))
     features = base[..., :9].copy()
     features[..., 2::3] /= scaling.extension
     return np.concatenate(
         [features, error / scaling.error, base[..., 9:10] / scaling.tolerance], axis=-1
-    ).astype(np.float32)
+    )

@@ -1,0 +1,225 @@
+"""stable-baselines3 pieces for training on ``CTRReach-v0`` (imports torch and SB3).
+
+* :class:`GoalErrorExtractor` forms the state of eq. 5 from the goal-env dict inside the
+  network, so relabelled goals change the goal error the networks see;
+* :class:`CurriculumHerReplayBuffer` recomputes relabelled rewards with the tolerance stored in
+  each transition's next observation (the one in force when it was collected);
+* :class:`CurriculumCallback` keeps every env's curriculum on the run's total step count;
+* :class:`ReachEvalCallback` evaluates the deterministic actor periodically (Figs. 4-5).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import HerReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
+from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
+
+
+class GoalErrorExtractor(BaseFeaturesExtractor):
+    """Torch twin of :func:`ctr_core.observation.policy_input` (eq. 5, scaled).
+
+    :param observation_space: the env's Dict space
+    :param extension_scale: metres per unit of the beta features
+    :param error_scale: metres per unit of the goal-error features
+    :param tolerance_scale: metres per unit of the tolerance feature
+    """
+
+    def __init__(self, observation_space: spaces.Dict, extension_scale: float = 0.1,
+                 error_scale: float = 0.01, tolerance_scale: float = 0.01) -> None:
+        super().__init__(observation_space, features_dim=POLICY_INPUT_SIZE)
+        scale = th.ones(9)
+        scale[2::3] = 1.0 / extension_scale
+        self.register_buffer("feature_scale", scale)
+        self.error_scale = float(error_scale)
+        self.tolerance_scale = float(tolerance_scale)
+
+    @classmethod
+    def kwargs_for(cls, scaling: InputScaling) -> dict[str, float]:
+        return {"extension_scale": scaling.extension, "error_scale": scaling.error,
+                "tolerance_scale": scaling.tolerance}
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        base = observations["observation"]
+        error = observations["achieved_goal"] - observations["desired_goal"]
+        return th.cat([base[:, :9] * self.feature_scale, error / self.error_scale,
+                       base[:, TOLERANCE_INDEX:TOLERANCE_INDEX + 1] / self.tolerance_scale],
+                      dim=1)
+
+
+class CurriculumHerReplayBuffer(HerReplayBuffer):
+    """``HerReplayBuffer`` whose relabelled rewards use each transition's own tolerance.
+
+    SB3 calls ``env.compute_reward`` with empty infos unless ``copy_info_dict`` (a deep copy per
+    sample); here the tolerance in force at collection is read from the stored next
+    observation instead, and the reward is computed in the buffer (no env round trip).
+    """
+
+    def _get_virtual_samples(self, batch_indices: np.ndarray, env_indices: np.ndarray,
+                             env: VecNormalize | None = None) -> DictReplayBufferSamples:
+        obs = {key: value[batch_indices, env_indices, :]
+               for key, value in self.observations.items()}
+        next_obs = {key: value[batch_indices, env_indices, :]
+                    for key, value in self.next_observations.items()}
+        new_goals = self._sample_goals(batch_indices, env_indices)
+        obs["desired_goal"] = new_goals
+        next_obs["desired_goal"] = new_goals
+        # r_t depends on s_{t+1}: the next achieved goal and the tolerance of that step.
+        rewards = sparse_reward(next_obs["achieved_goal"], new_goals,
+                                next_obs["observation"][:, TOLERANCE_INDEX])
+        obs = self._normalize_obs(obs, env)
+        next_obs = self._normalize_obs(next_obs, env)
+        return DictReplayBufferSamples(
+            observations={key: self.to_torch(value) for key, value in obs.items()},
+            actions=self.to_torch(self.actions[batch_indices, env_indices]),
+            next_observations={key: self.to_torch(value) for key, value in next_obs.items()},
+            # Only use dones that are not due to timeouts.
+            dones=self.to_torch(
+                self.dones[batch_indices, env_indices]
+                * (1 - self.timeouts[batch_indices, env_indices])
+            ).reshape(-1, 1),
+            rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
+        )
+
+
+class CurriculumCallback(BaseCallback):
+    """Sets every training env's curriculum step to the model's total step count, at the start
+    (and so after a resume) and every ``sync_every`` steps.
+
+    Between syncs each env advances by its ``curriculum_step_scale`` (the number of envs).
+    """
+
+    def __init__(self, sync_every: int = 1000, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.sync_every = int(sync_every)
+        self._last_sync = -1
+
+    def _sync(self) -> None:
+        self.training_env.env_method("set_curriculum_step", int(self.num_timesteps))
+        self._last_sync = self.num_timesteps
+        tolerance = self.training_env.get_attr("goal_tolerance", indices=[0])[0]
+        self.logger.record("curriculum/goal_tolerance_mm", tolerance * 1e3)
+
+    def _on_training_start(self) -> None:
+        self._sync()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last_sync >= self.sync_every:
+            self._sync()
+        return True
+
+
+def run_episodes(env: gym.Env, act: Any, episodes: int, seed: int) -> dict[str, float]:
+    """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
+    limit) and summarise the final true errors (m) and the success rate.
+
+    :param env: a ``CTRReach-v0`` env with its TimeLimit wrapper
+    :param act: deterministic policy on the observation dict
+    :param episodes: number of episodes
+    :param seed: seed of the first reset (goals and noise)
+    """
+    errors = []
+    successes = []
+    steps = []
+    observation, info = env.reset(seed=seed)
+    for episode in range(episodes):
+        if episode > 0:
+            observation, info = env.reset()
+        for step in range(1, 100_000):
+            observation, _, terminated, truncated, info = env.step(act(observation))
+            if terminated or truncated:
+                break
+        errors.append(info["error"])
+        successes.append(info["is_success"])
+        steps.append(step)
+    errors_mm = np.array(errors) * 1e3
+    return {
+        "episodes": int(episodes),
+        "mean_error_mm": float(errors_mm.mean()),
+        "error_var_mm2": float(errors_mm.var()),
+        "median_error_mm": float(np.median(errors_mm)),
+        "success_rate": float(np.mean(successes)),
+        "mean_episode_steps": float(np.mean(steps)),
+    }
+
+
+class ReachEvalCallback(BaseCallback):
+    """Periodic evaluation of the deterministic actor: mean final error and success rate vs
+    training step, logged to TensorBoard/CSV and appended to ``csv_path``.
+
+    :param eval_env: evaluation env (final tolerance, no curriculum)
+    :param every_steps: evaluate every this many total steps
+    :param episodes: episodes per evaluation
+    :param csv_path: where to append ``step, mean_error_mm, success_rate, ...``
+    :param seed: seed of each evaluation's first reset (same goals every time)
+    """
+
+    def __init__(self, eval_env: gym.Env, every_steps: int, episodes: int, csv_path: Path,
+                 seed: int = 12345, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.eval_env = eval_env
+        self.every_steps = int(every_steps)
+        self.episodes = int(episodes)
+        self.csv_path = Path(csv_path)
+        self.seed = seed
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every_steps
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> dict[str, float]:
+        def act(observation: dict[str, np.ndarray]) -> np.ndarray:
+            return self.model.predict(observation, deterministic=True)[0]
+
+        summary = run_episodes(self.eval_env, act, self.episodes, self.seed)
+        for key in ("mean_error_mm", "success_rate", "median_error_mm"):
+            self.logger.record(f"eval/{key}", summary[key])
+        new_file = not self.csv_path.exists()
+        with self.csv_path.open("a", newline="") as handle:
+            writer = csv.writer(handle)
+            if new_file:
+                writer.writerow(["step", *summary])
+            writer.writerow([self.num_timesteps, *summary.values()])
+        if self.verbose:
+            print(f"eval at {self.num_timesteps}: {summary['mean_error_mm']:.2f} mm, "
+                  f"success {summary['success_rate']:.2f}")
+        return summary
+
+
+def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
+                  max_episode_steps: int, subprocess: bool = False) -> VecEnv:
+    """Vectorised, monitored ``CTRReach-v0`` envs whose curricula advance by ``n_envs`` per
+    step (the total step count), seeded ``seed + rank`` at their first reset."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    kwargs = dict(env_kwargs, curriculum_step_scale=n_envs)
+
+    def factory() -> gym.Env:
+        import ctr_core  # noqa: F401  (registers the env id in subprocesses too)
+
+        env = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps, **kwargs)
+        return Monitor(env, info_keywords=("is_success",))
+
+    vec_cls = SubprocVecEnv if subprocess else DummyVecEnv
+    vec_env = vec_cls([factory] * n_envs)
+    vec_env.seed(seed)
+    return vec_env

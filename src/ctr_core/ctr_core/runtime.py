@@ -1,0 +1,133 @@
+"""Runtime of an exported policy: loads a DDPG actor without pickle and without
+stable-baselines3 (safetensors weights + JSON metadata) and computes actions with numpy.
+
+An exported policy directory holds ``actor.safetensors`` and ``policy.json``; see
+``training/export.py``. evaluate.py, follow_path.py and the ROS policy node all act through
+:class:`PolicyRuntime`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ctr_core.joints import Representation
+from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling, policy_input
+
+FORMAT = "ctr-ddpg-actor"
+FORMAT_VERSION = 1
+WEIGHTS_FILE = "actor.safetensors"
+METADATA_FILE = "policy.json"
+
+
+class PolicyLoadError(RuntimeError):
+    """An exported policy is missing, corrupt, or made for another robot or representation."""
+
+
+class PolicyRuntime:
+    """A loaded actor: observation dict -> normalised action in [-1, 1]^6.
+
+    :param weights: [(W, b), ...] of the MLP, input first
+    :param metadata: the exported ``policy.json`` content
+    """
+
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]],
+                 metadata: dict[str, Any]) -> None:
+        self.layers = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
+                       for w, b in weights]
+        self.metadata = metadata
+        self.representation = Representation(metadata["representation"])
+        self.scaling = InputScaling(**metadata["scaling"])
+        self.action_scale = np.asarray(metadata["action"]["scale"], dtype=np.float64)
+        self.goal_tolerance = float(metadata["goal_tolerance"])
+        self.robot_digest = str(metadata["robot"]["digest"])
+
+    @classmethod
+    def load(cls, path: str | Path, robot_digest: str | None = None,
+             representation: Representation | str | None = None) -> "PolicyRuntime":
+        """Load an exported policy directory.
+
+        :param path: directory with ``actor.safetensors`` and ``policy.json``
+        :param robot_digest: if given, the robot description digest the policy must match
+        :param representation: if given, the joint representation the policy must use
+        :raises PolicyLoadError: missing or corrupt files, or a mismatch
+        """
+        from safetensors import SafetensorError
+        from safetensors.numpy import load_file
+
+        folder = Path(path)
+        if not folder.is_dir():
+            raise PolicyLoadError(f"policy '{folder}': no such directory")
+        try:
+            metadata = json.loads((folder / METADATA_FILE).read_text())
+        except OSError as error:
+            raise PolicyLoadError(f"policy '{folder}': cannot read {METADATA_FILE}: {error}") \
+                from None
+        except json.JSONDecodeError as error:
+            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not JSON: {error}") \
+                from None
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not a {FORMAT} file")
+        if metadata.get("format_version") != FORMAT_VERSION:
+            raise PolicyLoadError(
+                f"policy '{folder}': format version {metadata.get('format_version')} is not"
+                f" supported (expected {FORMAT_VERSION})"
+            )
+        try:
+            tensors = load_file(str(folder / WEIGHTS_FILE))
+        except FileNotFoundError:
+            raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is missing") from None
+        except (SafetensorError, OSError, ValueError) as error:
+            raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is corrupt: {error}") \
+                from None
+        try:
+            n_layers = int(metadata["network"]["n_layers"])
+            weights = [(tensors[f"mu.{k}.weight"], tensors[f"mu.{k}.bias"])
+                       for k in range(n_layers)]
+            runtime = cls(weights, metadata)
+        except (KeyError, TypeError, ValueError) as error:
+            raise PolicyLoadError(f"policy '{folder}': incomplete policy: {error!r}") from None
+        runtime._check_shapes(folder)
+        if robot_digest is not None and runtime.robot_digest != robot_digest:
+            raise PolicyLoadError(
+                f"policy '{folder}' was exported for robot "
+                f"'{metadata['robot'].get('name')}' (digest {runtime.robot_digest[:12]}), not"
+                f" for this robot (digest {robot_digest[:12]})"
+            )
+        if representation is not None and Representation(representation) != \
+                runtime.representation:
+            raise PolicyLoadError(
+                f"policy '{folder}' uses the {runtime.representation.value} joint"
+                f" representation, not {Representation(representation).value}"
+            )
+        return runtime
+
+    def _check_shapes(self, folder: Path) -> None:
+        width = POLICY_INPUT_SIZE
+        for index, (weight, bias) in enumerate(self.layers):
+            if weight.ndim != 2 or weight.shape[1] != width or bias.shape != (weight.shape[0],):
+                raise PolicyLoadError(
+                    f"policy '{folder}': layer {index} has shape {weight.shape}/{bias.shape},"
+                    f" expected input width {width}"
+                )
+            width = weight.shape[0]
+        if width != 6:
+            raise PolicyLoadError(f"policy '{folder}': output width {width}, expected 6")
+        if self.action_scale.shape != (6,):
+            raise PolicyLoadError(f"policy '{folder}': action scale must have 6 values")
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """Deterministic normalised action(s) in [-1, 1] (leading batch axes allowed)."""
+        hidden = policy_input(observation, self.scaling).astype(np.float64)
+        last = len(self.layers) - 1
+        for index, (weight, bias) in enumerate(self.layers):
+            hidden = hidden @ weight.T + bias
+            hidden = np.tanh(hidden) if index == last else np.maximum(hidden, 0.0)
+        return hidden
+
+    def joint_delta(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The action as joint increments (delta beta_1..3 m, delta alpha_1..3 rad)."""
+        return self.act(observation) * self.action_scale

@@ -1,0 +1,223 @@
+"""CTRReach-v0: goal-env API, curriculum, joint representations, noise."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import ctr_core
+from ctr_core.curriculum import GoalTolerance
+from ctr_core.env import CTRReachEnv, SensorNoise
+from ctr_core.joints import joint_features, to_absolute, to_relative
+from ctr_core.observation import InputScaling, make_observation, policy_input
+
+
+@pytest.mark.parametrize("representation", ["egocentric", "proprioceptive"])
+@pytest.mark.parametrize("noise", [None, "paper"])
+def test_check_env_and_spaces(representation: str, noise: str | None) -> None:
+    env = gym.make(ctr_core.ENV_ID, representation=representation, noise=noise)
+    check_env(env.unwrapped, skip_render_check=True)
+    observation, info = env.reset(seed=3)
+    assert env.observation_space.contains(observation)
+    assert set(info) >= {"is_success", "error", "goal_tolerance", "snapped"}
+    assert env.spec.max_episode_steps == 150
+
+
+def test_same_seed_same_rollout() -> None:
+    def rollout() -> list[np.ndarray]:
+        env = gym.make(ctr_core.ENV_ID, noise="paper")
+        observation, _ = env.reset(seed=42)
+        env.action_space.seed(42)
+        trace = [observation["achieved_goal"]]
+        for _ in range(30):
+            observation, *_ = env.step(env.action_space.sample())
+            trace.append(observation["achieved_goal"])
+        return trace
+
+    np.testing.assert_array_equal(rollout(), rollout())
+
+
+def test_first_reset_full_extension_then_start_where_the_robot_is() -> None:
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=5)
+    env.reset(seed=0)
+    robot = env.unwrapped.robot
+    np.testing.assert_array_equal(env.unwrapped.joints, robot.home_joints)
+    for _ in range(5):
+        env.step(np.ones(6))
+    where = env.unwrapped.joints
+    env.reset()
+    np.testing.assert_array_equal(env.unwrapped.joints, where)
+    resampling = gym.make(ctr_core.ENV_ID, resample_start=True)
+    resampling.reset(seed=0)
+    resampling.reset()
+    assert not np.array_equal(resampling.unwrapped.joints, robot.home_joints)
+
+
+def test_goals_are_reachable_minimum_energy_tips() -> None:
+    env = CTRReachEnv()
+    for seed in range(5):
+        env.reset(seed=seed)
+        tip = env.robot.forward(env.goal_joints).position
+        np.testing.assert_allclose(env.goal, tip, atol=1e-12)
+
+
+def test_actions_are_bounded_increments_and_joints_stay_valid() -> None:
+    env = CTRReachEnv(max_extension_step=1e-3, max_rotation_step=math.radians(5))
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        before = env.joints
+        env.step(rng.uniform(-3, 3, 6))
+        after = env.joints
+        assert env.robot.is_valid(after)
+        assert np.all(np.abs(after[:3] - before[:3]) <= 1e-3 + 1e-12)
+        rotation_change = np.angle(np.exp(1j * (after[3:] - before[3:])))
+        assert np.all(np.abs(rotation_change) <= math.radians(5) + 1e-9)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0, 0, 0, 0, 0]))
+
+
+def test_reward_success_and_termination_agree() -> None:
+    env = CTRReachEnv(curriculum="constant", final_tolerance=0.5)
+    observation, _ = env.reset(seed=0)
+    # A huge tolerance: every step succeeds and terminates.
+    observation, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert reward == 0.0 and terminated and info["is_success"] and not truncated
+    tight = CTRReachEnv(curriculum="constant", final_tolerance=1e-6)
+    tight.reset(seed=0)
+    _, reward, terminated, _, info = tight.step(np.zeros(6))
+    assert reward == -1.0 and not terminated and not info["is_success"]
+    assert info["error"] == pytest.approx(np.linalg.norm(tight.tip - tight.goal))
+
+
+def test_compute_reward_is_vectorised_with_per_transition_tolerance() -> None:
+    env = CTRReachEnv()
+    achieved = np.zeros((4, 3))
+    desired = np.array([[0.0, 0.0, 0.001], [0.0, 0.0, 0.001], [0.0, 0.002, 0.0],
+                        [0.0, 0.002, 0.0]])
+    infos = np.array([{"goal_tolerance": t} for t in (0.0015, 0.0005, 0.003, 0.001)])
+    np.testing.assert_array_equal(env.compute_reward(achieved, desired, infos),
+                                  [0.0, -1.0, 0.0, -1.0])
+    assert env.compute_reward(achieved[0], desired[0], {"goal_tolerance": 0.002}) == 0.0
+
+
+# Curriculum --------------------------------------------------------------------------------
+
+
+def test_curriculum_values() -> None:
+    decay = GoalTolerance("decay", 0.020, 0.001, 200_000)
+    linear = GoalTolerance("linear", 0.020, 0.001, 200_000)
+    constant = GoalTolerance("constant", 0.020, 0.001, 200_000)
+    assert decay(0) == pytest.approx(0.020) and linear(0) == pytest.approx(0.020)
+    assert decay(200_000) == pytest.approx(0.001) and linear(200_000) == pytest.approx(0.001)
+    assert constant(0) == constant(123_456) == 0.001
+    assert decay.decay_rate == pytest.approx(1 - (0.001 / 0.020) ** (1 / 200_000))
+    assert decay(50_000) == pytest.approx(0.020 * (1 - decay.decay_rate) ** 50_000)
+    assert decay(100_000) == pytest.approx(math.sqrt(0.020 * 0.001))  # geometric midpoint
+    assert linear.slope == pytest.approx((0.001 - 0.020) / 200_000)
+    assert linear(100_000) == pytest.approx(0.0105)
+    for schedule in (decay, linear, constant):
+        assert schedule(200_001) == schedule(10**7) == 0.001
+    with pytest.raises(ValueError):
+        GoalTolerance("cosine")
+    with pytest.raises(ValueError):
+        decay(-1)
+
+
+@pytest.mark.parametrize("kind", ["linear", "decay"])
+def test_env_curriculum_starts_at_zero_and_counts_total_steps(kind: str) -> None:
+    env = CTRReachEnv(curriculum=kind, curriculum_step_scale=4)
+    observation, info = env.reset(seed=0)
+    assert info["goal_tolerance"] == pytest.approx(0.020)
+    assert observation["observation"][-1] == pytest.approx(0.020)
+    for _ in range(10):
+        _, _, _, _, info = env.step(np.zeros(6))
+    schedule = GoalTolerance(kind, 0.020, 0.001, 200_000)
+    assert info["goal_tolerance"] == pytest.approx(schedule(40))
+    env.set_curriculum_step(300_000)
+    assert env.goal_tolerance == pytest.approx(0.001)
+
+
+# Joint representations ----------------------------------------------------------------------
+
+
+def test_egocentric_round_trip_and_features() -> None:
+    robot = ctr_core.load_robot()
+    rng = np.random.default_rng(0)
+    joints = np.array([robot.sample_joints(rng) for _ in range(50)])
+    relative = to_relative(joints)
+    np.testing.assert_allclose(to_absolute(relative), joints, atol=1e-15)
+    np.testing.assert_allclose(relative[:, 1], joints[:, 1] - joints[:, 0])
+    np.testing.assert_allclose(relative[:, 5], joints[:, 5] - joints[:, 4])
+    ego = joint_features(joints, "egocentric")
+    proprio = joint_features(joints, "proprioceptive")
+    np.testing.assert_allclose(np.arctan2(proprio[:, 1::3], proprio[:, 0::3]),
+                               np.angle(np.exp(1j * joints[:, 3:])), atol=1e-12)
+    np.testing.assert_allclose(np.arctan2(ego[:, 1::3], ego[:, 0::3]),
+                               np.angle(np.exp(1j * relative[:, 3:])), atol=1e-12)
+    np.testing.assert_allclose(ego[:, 2::3], relative[:, :3])
+    np.testing.assert_allclose(proprio[:, 2::3], joints[:, :3])
+
+
+def test_policy_input_is_eq5() -> None:
+    q = np.array([-0.1, -0.05, -0.01, 0.3, -1.0, 2.0])
+    observation = make_observation(q, [0.01, 0.02, 0.2], [0.0, 0.0, 0.21], 0.005,
+                                   "proprioceptive")
+    scaling = InputScaling(extension=0.1, error=0.01, tolerance=0.01)
+    state = policy_input(observation, scaling)
+    assert state.shape == (13,)
+    np.testing.assert_allclose(state[:9:3], np.cos(q[3:]), rtol=1e-6)
+    np.testing.assert_allclose(state[2:9:3], q[:3] / 0.1, rtol=1e-6)
+    np.testing.assert_allclose(state[9:12], np.array([0.01, 0.02, -0.01]) / 0.01, rtol=1e-5)
+    assert state[12] == pytest.approx(0.5)
+
+
+# Noise ----------------------------------------------------------------------------------------
+
+
+def test_noise_statistics_match_the_paper_set() -> None:
+    noise = SensorNoise.paper()
+    assert noise.rotation == pytest.approx(math.radians(1))
+    assert noise.extension == pytest.approx(0.001 * math.radians(1))
+    assert noise.tracking == pytest.approx(0.8e-3)
+    env = CTRReachEnv(representation="proprioceptive", noise="paper")
+    env.reset(seed=0)
+    q = env.robot.clip(np.array([-0.2, -0.15, -0.005, 0.5, -0.5, 1.0]))
+    env.reset(options={"joints": q})
+    rotation, extension, tracking = [], [], []
+    for _ in range(3000):
+        observation, *_ = env.step(np.zeros(6))
+        features = observation["observation"]
+        angles = np.arctan2(features[1:9:3], features[0:9:3])
+        rotation.append(np.angle(np.exp(1j * (angles - env.joints[3:]))))
+        extension.append(features[2:9:3] - env.joints[:3])
+        tracking.append(observation["achieved_goal"] - env.tip)
+    for samples, std in ((rotation, noise.rotation), (extension, noise.extension),
+                         (tracking, noise.tracking)):
+        samples = np.array(samples)
+        np.testing.assert_allclose(samples.std(axis=0), std, rtol=0.06)
+        assert np.abs(samples.mean(axis=0)).max() < 4 * std / math.sqrt(len(samples))
+    # The robot itself moves noise-free: the true tip is the model's.
+    np.testing.assert_allclose(env.tip, env.robot.forward(env.joints).position, atol=1e-9)
+
+
+def test_bad_options_are_rejected() -> None:
+    with pytest.raises(ValueError):
+        CTRReachEnv(representation="allocentric")
+    with pytest.raises(ValueError):
+        CTRReachEnv(noise="loud")
+    with pytest.raises(ValueError):
+        CTRReachEnv(noise={"rotation": -1.0})
+    with pytest.raises(ValueError):
+        CTRReachEnv(max_rotation_step=0.0)
+    env = CTRReachEnv()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(6))
+    with pytest.raises(ValueError, match="not valid"):
+        env.reset(options={"joints": [0.1, 0, 0, 0, 0, 0]})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"speed": 1})

@@ -1,0 +1,190 @@
+"""Training side: HER relabelling correctness, export round trip, training smoke run and
+resume, evaluation."""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+
+import ctr_core
+from ctr_core.curriculum import GoalTolerance
+from ctr_core.learning import GoalErrorExtractor, training_envs
+from ctr_core.observation import InputScaling, policy_input
+from ctr_core.reward import TOLERANCE_INDEX
+from ctr_core.runtime import PolicyLoadError, PolicyRuntime
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "training"))
+
+import train  # noqa: E402
+from config import load_config  # noqa: E402
+from export import export, load_model  # noqa: E402
+
+SMOKE_CONFIG = {
+    "name": "smoke",
+    "total_steps": 600,
+    "seed": 3,
+    "max_episode_steps": 40,
+    "checkpoint_every": 300,
+    "env": {"representation": "egocentric", "curriculum": "linear",
+            "curriculum_steps": 2000},
+    "algo": {"n_envs": 2, "learning_starts": 100, "batch_size": 32, "buffer_size": 5000,
+             "net_arch": [32, 32]},
+    "eval": {"every_steps": 300, "episodes": 2},
+}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("runs")
+    config_path = folder / "smoke.yaml"
+    config_path.write_text(yaml.safe_dump(SMOKE_CONFIG))
+    out = folder / "smoke"
+    assert train.main(["--config", str(config_path), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_training_writes_model_summary_eval_and_checkpoint(smoke_run: Path) -> None:
+    summary = json.loads((smoke_run / "summary.json").read_text())
+    assert summary["steps"] == 600 and summary["wall_s"] > 0 and summary["steps_per_s"] > 0
+    assert (smoke_run / "model.zip").is_file()
+    rows = (smoke_run / "eval.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("step,episodes,mean_error_mm,") and len(rows) == 3
+    assert (smoke_run / "checkpoints" / "replay_buffer.pkl").is_file()
+    assert json.loads((smoke_run / "checkpoints" / "meta.json").read_text())["steps"] == 600
+    assert list((smoke_run / "logs").glob("events.out.tfevents.*"))
+    assert (smoke_run / "logs" / "progress.csv").is_file()
+
+
+def test_resume_continues_from_checkpoint(smoke_run: Path, tmp_path: Path) -> None:
+    import shutil
+
+    resumed = tmp_path / "resumed"
+    shutil.copytree(smoke_run, resumed)
+    assert train.main(["--resume", str(resumed), "--steps", "800", "--no-progress"]) == 0
+    summary = json.loads((resumed / "summary.json").read_text())
+    assert summary["steps"] == 800
+    before = json.loads((smoke_run / "summary.json").read_text())["wall_s"]
+    assert summary["wall_s"] > before
+    with pytest.raises(SystemExit):
+        train.main(["--config", str(smoke_run / "config.yaml"), "--out", str(smoke_run),
+                    "--no-progress"])
+
+
+def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: Path) -> None:
+    config = load_config(smoke_run / "config.yaml")
+    model = load_model(smoke_run / "model.zip", config)
+    model.load_replay_buffer(smoke_run / "checkpoints" / "replay_buffer.pkl")
+    buffer = model.replay_buffer
+    n_envs = buffer.n_envs
+    schedule = GoalTolerance("linear", 0.020, 0.001, 2000)
+    rng = np.random.default_rng(0)
+    filled = buffer.pos
+    batch = rng.integers(0, filled, 300)
+    envs = rng.integers(0, n_envs, 300)
+    samples = buffer._get_virtual_samples(batch, envs)
+    obs = {key: value.numpy() for key, value in samples.observations.items()}
+    next_obs = {key: value.numpy() for key, value in samples.next_observations.items()}
+    rewards = samples.rewards.numpy().ravel()
+    # Tolerance in force when each transition was collected: each env advanced its
+    # curriculum by n_envs per step (the training callback synchronises it to the same count).
+    expected_tolerance = np.array([schedule((index + 1) * n_envs) for index in batch])
+    np.testing.assert_allclose(next_obs["observation"][:, TOLERANCE_INDEX], expected_tolerance,
+                               rtol=1e-6)
+    # Relabelled goals are achieved goals of the same episode, at or after the transition.
+    stored_next_achieved = buffer.next_observations["achieved_goal"]
+    for row, (index, env_index) in enumerate(zip(batch, envs)):
+        episode_end = buffer.ep_start[index, env_index] + buffer.ep_length[index, env_index]
+        future = np.arange(index, episode_end) % buffer.buffer_size
+        distances = np.linalg.norm(stored_next_achieved[future, env_index]
+                                   - obs["desired_goal"][row], axis=1)
+        assert distances.min() == 0.0
+    np.testing.assert_array_equal(obs["desired_goal"], next_obs["desired_goal"])
+    distance = np.linalg.norm(next_obs["achieved_goal"].astype(np.float64)
+                              - next_obs["desired_goal"], axis=1)
+    np.testing.assert_array_equal(rewards, -(distance > expected_tolerance).astype(np.float32))
+    assert (rewards == 0).any() and (rewards == -1).any()
+    # The goal error the networks see follows the relabelled goal.
+    extractor = model.policy.actor.features_extractor
+    with th.no_grad():
+        features = extractor({key: th.as_tensor(value) for key, value in obs.items()}).numpy()
+    np.testing.assert_allclose(features[:, 9:12] * extractor.error_scale,
+                               obs["achieved_goal"] - obs["desired_goal"], atol=1e-7)
+
+
+def test_extractor_matches_numpy_policy_input() -> None:
+    env = gym.make(ctr_core.ENV_ID, noise="paper")
+    scaling = InputScaling(extension=0.2, error=0.005, tolerance=0.02)
+    extractor = GoalErrorExtractor(env.observation_space, **GoalErrorExtractor.kwargs_for(scaling))
+    observations = [env.reset(seed=seed)[0] for seed in range(8)]
+    batch = {key: np.stack([o[key] for o in observations]) for key in observations[0]}
+    with th.no_grad():
+        torch_features = extractor({k: th.as_tensor(v) for k, v in batch.items()}).numpy()
+    np.testing.assert_allclose(torch_features, policy_input(batch, scaling), rtol=1e-5,
+                               atol=1e-6)
+
+
+def test_export_round_trip(smoke_run: Path, tmp_path: Path) -> None:
+    config = load_config(smoke_run / "config.yaml")
+    export(smoke_run / "model.zip", tmp_path / "policy")
+    robot = ctr_core.load_robot()
+    runtime = PolicyRuntime.load(tmp_path / "policy", robot_digest=robot.description.digest(),
+                                 representation="egocentric")
+    model = load_model(smoke_run / "model.zip", config)
+    actor64 = copy.deepcopy(model.policy.actor).double()
+    env = gym.make(ctr_core.ENV_ID, noise="paper")
+    observation, _ = env.reset(seed=5)
+    for _ in range(100):
+        expected32 = model.predict(observation, deterministic=True)[0]
+        with th.no_grad():
+            expected64 = actor64({key: th.as_tensor(value[None].astype(np.float64))
+                                  for key, value in observation.items()}).numpy()[0]
+        action = runtime.act(observation)
+        np.testing.assert_allclose(action, expected64, atol=1e-6)
+        # The SB3 actor itself runs in float32: it agrees to its own round-off.
+        np.testing.assert_allclose(action, expected32, atol=5e-5)
+        observation, *_ = env.step(action)
+    np.testing.assert_allclose(runtime.joint_delta(observation),
+                               runtime.act(observation) * np.array([1e-3] * 3
+                                                                   + [np.radians(5)] * 3))
+    metadata = json.loads((tmp_path / "policy" / "policy.json").read_text())
+    assert metadata["representation"] == "egocentric"
+    assert metadata["robot"]["digest"] == robot.description.digest()
+    assert metadata["goal_tolerance"] == 0.001
+
+
+def test_runtime_rejects_bad_policies(smoke_run: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "policy"
+    export(smoke_run / "model.zip", folder)
+    with pytest.raises(PolicyLoadError, match="no such directory"):
+        PolicyRuntime.load(tmp_path / "missing")
+    with pytest.raises(PolicyLoadError, match="representation"):
+        PolicyRuntime.load(folder, representation="proprioceptive")
+    with pytest.raises(PolicyLoadError, match="exported for robot"):
+        PolicyRuntime.load(folder, robot_digest="0" * 64)
+    weights = folder / "actor.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(PolicyLoadError, match="corrupt"):
+        PolicyRuntime.load(folder)
+    (folder / "policy.json").write_text("{not json")
+    with pytest.raises(PolicyLoadError, match="not JSON"):
+        PolicyRuntime.load(folder)
+
+
+def test_training_envs_share_total_step_curriculum() -> None:
+    env = training_envs({"curriculum": "linear", "curriculum_steps": 1000}, n_envs=3, seed=0,
+                        max_episode_steps=10)
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros((3, 6)))
+    steps = env.get_attr("curriculum_step")
+    assert steps == [15, 15, 15]
+    env.close()

@@ -1,0 +1,147 @@
+"""Training configuration: one YAML per Table II combination, validated on load."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ctr_core.curriculum import CurriculumKind
+from ctr_core.joints import Representation
+from ctr_core.observation import InputScaling
+
+# The authors' values (../shared/notes/prior-work.md) unless a config overrides them.
+DEFAULT_ALGO: dict[str, Any] = {
+    "n_envs": 2,
+    "learning_rate": 5.0e-4,
+    "buffer_size": 500_000,
+    "learning_starts": 1_000,
+    "batch_size": 256,
+    "tau": 0.05,
+    "gamma": 0.95,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "net_arch": [128, 128, 128],
+    # 0.65 mm and 0.025 rad in units of the 1 mm / 5 deg action bound.
+    "action_noise_std": [0.65, 0.65, 0.65, 0.2865, 0.2865, 0.2865],
+    "her_n_sampled_goal": 4,
+    "her_goal_selection_strategy": "future",
+}
+DEFAULT_ENV: dict[str, Any] = {
+    "representation": "egocentric",
+    "curriculum": "decay",
+    "initial_tolerance": 0.020,
+    "final_tolerance": 0.001,
+    "curriculum_steps": 200_000,
+    "noise": None,
+    "max_extension_step": 1.0e-3,
+    "max_rotation_step": 0.0872664626,
+    "resample_start": False,
+}
+DEFAULT_EVAL: dict[str, Any] = {"every_steps": 10_000, "episodes": 100, "seed": 12345}
+
+
+class ConfigError(ValueError):
+    """A training config is malformed; the message names the file and key."""
+
+
+@dataclass
+class TrainingConfig:
+    """A training run's settings.
+
+    :param name: run name (default: the file stem)
+    :param total_steps: env steps over all envs
+    :param seed: seed of envs and networks
+    :param max_episode_steps: time limit per episode
+    :param checkpoint_every: steps between checkpoints (model and replay buffer)
+    :param env: CTRReach-v0 keyword arguments
+    :param algo: DDPG + HER settings
+    :param scaling: input scaling of the networks
+    :param eval: periodic evaluation settings
+    """
+
+    name: str
+    total_steps: int = 500_000
+    seed: int = 0
+    max_episode_steps: int = 150
+    checkpoint_every: int = 25_000
+    env: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_ENV))
+    algo: dict[str, Any] = field(default_factory=lambda: copy.deepcopy(DEFAULT_ALGO))
+    scaling: InputScaling = field(default_factory=InputScaling)
+    eval: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_EVAL))
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return dict(self.env)
+
+    def eval_env_kwargs(self) -> dict[str, Any]:
+        """Evaluation at the final tolerance from the start, same noise, fresh start states."""
+        return dict(self.env, curriculum="constant", resample_start=True)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name, "total_steps": self.total_steps, "seed": self.seed,
+            "max_episode_steps": self.max_episode_steps,
+            "checkpoint_every": self.checkpoint_every, "env": self.env, "algo": self.algo,
+            "scaling": self.scaling.to_dict(), "eval": self.eval,
+        }
+
+    def save(self, path: Path) -> None:
+        path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+
+def _merge(defaults: dict[str, Any], given: Any, where: str) -> dict[str, Any]:
+    if given is None:
+        return copy.deepcopy(defaults)
+    if not isinstance(given, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {given!r}")
+    unknown = sorted(set(given) - set(defaults))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; known: {sorted(defaults)}")
+    merged = copy.deepcopy(defaults)
+    merged.update(given)
+    return merged
+
+
+def load_config(path: str | Path) -> TrainingConfig:
+    """Read and validate a training YAML (safe loader).
+
+    :raises ConfigError: unreadable file, unknown key or bad value
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"{path}: cannot read config: {error}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    top = {"name", "total_steps", "seed", "max_episode_steps", "checkpoint_every", "env",
+           "algo", "scaling", "eval"}
+    unknown = sorted(set(data) - top)
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {unknown}")
+    scaling = _merge(InputScaling().to_dict(), data.get("scaling"), f"{path}: scaling")
+    config = TrainingConfig(
+        name=str(data.get("name", path.stem)),
+        total_steps=int(data.get("total_steps", 500_000)),
+        seed=int(data.get("seed", 0)),
+        max_episode_steps=int(data.get("max_episode_steps", 150)),
+        checkpoint_every=int(data.get("checkpoint_every", 25_000)),
+        env=_merge(DEFAULT_ENV, data.get("env"), f"{path}: env"),
+        algo=_merge(DEFAULT_ALGO, data.get("algo"), f"{path}: algo"),
+        scaling=InputScaling(**{key: float(value) for key, value in scaling.items()}),
+        eval=_merge(DEFAULT_EVAL, data.get("eval"), f"{path}: eval"),
+    )
+    try:
+        Representation(config.env["representation"])
+        CurriculumKind(config.env["curriculum"])
+    except ValueError as error:
+        raise ConfigError(f"{path}: env: {error}") from None
+    for key in ("total_steps", "max_episode_steps", "checkpoint_every"):
+        if getattr(config, key) <= 0:
+            raise ConfigError(f"{path}: {key} must be positive")
+    if len(config.algo["action_noise_std"]) != 6:
+        raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
+    return config

@@ -1,0 +1,12 @@
+# Table II: proprioceptive joints, linear goal-tolerance curriculum (paper settings, DDPG + HER).
+name: proprio_linear
+total_steps: 500000
+seed: 0
+env:
+  representation: proprioceptive
+  curriculum: linear
+  initial_tolerance: 0.020     # m, delta(0)
+  final_tolerance: 0.001       # m, delta(N_ts)
+  curriculum_steps: 200000     # N_ts
+algo:
+  n_envs: 2

@@ -1,0 +1,137 @@
+"""Export the actor of a trained DDPG model for the pickle-free runtime of ctr_core.
+
+    .venv/bin/python training/export.py RUN/model.zip --out training/policies/NAME \
+        [--config RUN/config.yaml]
+
+Writes ``actor.safetensors`` (the MLP weights) and ``policy.json`` (observation layout,
+representation, input scaling, action scaling, robot description digest, goal tolerance, and
+where the policy came from). ``ctr_core.runtime.PolicyRuntime`` loads the result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from config import load_config  # noqa: E402
+
+
+def find_config(model_path: Path) -> Path:
+    for folder in (model_path.parent, model_path.parent.parent):
+        if (folder / "config.yaml").exists():
+            return folder / "config.yaml"
+    raise FileNotFoundError(f"no config.yaml next to {model_path}; pass --config")
+
+
+def git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def load_model(model_path: Path, config):
+    """Load a trained DDPG + HER model for inference (HER needs an env; a small buffer)."""
+    import gymnasium as gym
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import ctr_core  # noqa: F401  (registers CTRReach-v0)
+
+    env = DummyVecEnv([lambda: gym.make("CTRReach-v0", **config.env_kwargs())])
+    return DDPG.load(model_path, env=env, device="cpu", custom_objects={"buffer_size": 1000})
+
+
+def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
+    """Export ``model_path`` into the folder ``out``; returns the metadata path."""
+    import torch
+    from safetensors.numpy import save_file
+
+    from ctr_core import load_robot
+    from ctr_core.observation import POLICY_INPUT_SIZE
+    from ctr_core.runtime import FORMAT, FORMAT_VERSION, METADATA_FILE, WEIGHTS_FILE
+
+    config = load_config(config_path or find_config(model_path))
+    model = load_model(model_path, config)
+    actor = model.policy.actor
+    extractor = actor.features_extractor
+    linears = [layer for layer in actor.mu if isinstance(layer, torch.nn.Linear)]
+    others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, torch.nn.Linear)}
+    if others != {"ReLU", "Tanh"}:
+        raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
+    tensors = {}
+    for index, layer in enumerate(linears):
+        tensors[f"mu.{index}.weight"] = layer.weight.detach().cpu().numpy().astype(np.float32)
+        tensors[f"mu.{index}.bias"] = layer.bias.detach().cpu().numpy().astype(np.float32)
+    robot = load_robot(config.env.get("robot_file"))
+    env = config.env
+    metadata = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "algorithm": "DDPG + HER (stable-baselines3)",
+        "observation": {
+            "size": POLICY_INPUT_SIZE,
+            "layout": ["cos alpha_1", "sin alpha_1", "beta_1", "cos alpha_2", "sin alpha_2",
+                       "beta_2", "cos alpha_3", "sin alpha_3", "beta_3",
+                       "achieved_x - desired_x", "achieved_y - desired_y",
+                       "achieved_z - desired_z", "goal tolerance"],
+            "note": "eq. 5; joints in the given representation; built by "
+                    "ctr_core.observation.policy_input from the goal-env dict",
+        },
+        "representation": env["representation"],
+        "scaling": {"extension": 1.0 / float(extractor.feature_scale[2]),
+                    "error": extractor.error_scale, "tolerance": extractor.tolerance_scale},
+        "action": {
+            "order": ["delta beta_1", "delta beta_2", "delta beta_3", "delta alpha_1",
+                      "delta alpha_2", "delta alpha_3"],
+            "low": -1.0,
+            "high": 1.0,
+            "scale": [env["max_extension_step"]] * 3 + [env["max_rotation_step"]] * 3,
+            "units": "m, rad per step at action +1",
+        },
+        "network": {"n_layers": len(linears), "activation": "relu",
+                    "output_activation": "tanh",
+                    "widths": [POLICY_INPUT_SIZE] + [layer.out_features for layer in linears]},
+        "goal_tolerance": env["final_tolerance"],
+        "trained_noise": env.get("noise"),
+        "robot": {"name": robot.description.name, "digest": robot.description.digest()},
+        "source": {
+            "model": str(model_path),
+            "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+            "config": config.to_dict(),
+            "steps": int(model.num_timesteps),
+            "git_commit": git_commit(),
+        },
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    save_file(tensors, str(out / WEIGHTS_FILE))
+    path = out / METADATA_FILE
+    path.write_text(json.dumps(metadata, indent=2) + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", type=Path, help="a trained model.zip")
+    parser.add_argument("--out", type=Path, required=True, help="output policy folder")
+    parser.add_argument("--config", type=Path, help="the run's config.yaml")
+    args = parser.parse_args(argv)
+    if not args.model.is_file():
+        parser.error(f"{args.model}: no such file")
+    path = export(args.model, args.out, args.config)
+    print(f"exported {args.model} -> {path.parent}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

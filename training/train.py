@@ -1,0 +1,210 @@
+"""Train DDPG + HER on CTRReach-v0 from a YAML config, with checkpoints that resume.
+
+    .venv/bin/python training/train.py --config training/configs/ego_decay.yaml \
+        [--steps N] [--out DIR] [--resume DIR] [--seed S]
+
+Writes into ``--out`` (default ``training/runs/<config>-seed<S>``): TensorBoard and CSV logs,
+``eval.csv`` (mean error and success rate vs step), ``checkpoints/`` (model and replay buffer,
+the latest only), and at the end ``model.zip`` and ``summary.json`` (steps, wall_s,
+steps_per_s). ``--resume DIR`` continues the run in DIR from its latest checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from config import TrainingConfig, load_config  # noqa: E402
+
+CHECKPOINT_MODEL = "model.zip"
+CHECKPOINT_BUFFER = "replay_buffer.pkl"
+CHECKPOINT_META = "meta.json"
+
+
+def build_model(config: TrainingConfig, env, out: Path):
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from ctr_core.learning import CurriculumHerReplayBuffer, GoalErrorExtractor
+
+    algo = config.algo
+    return DDPG(
+        "MultiInputPolicy",
+        env,
+        learning_rate=algo["learning_rate"],
+        buffer_size=algo["buffer_size"],
+        learning_starts=algo["learning_starts"],
+        batch_size=algo["batch_size"],
+        tau=algo["tau"],
+        gamma=algo["gamma"],
+        train_freq=algo["train_freq"],
+        gradient_steps=algo["gradient_steps"],
+        action_noise=NormalActionNoise(np.zeros(6), np.asarray(algo["action_noise_std"])),
+        replay_buffer_class=CurriculumHerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": algo["her_n_sampled_goal"],
+                              "goal_selection_strategy": algo["her_goal_selection_strategy"]},
+        policy_kwargs={
+            "net_arch": list(algo["net_arch"]),
+            "features_extractor_class": GoalErrorExtractor,
+            "features_extractor_kwargs": GoalErrorExtractor.kwargs_for(config.scaling),
+        },
+        tensorboard_log=None,
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+class Checkpointer:
+    """Saves model, replay buffer and run metadata every ``every_steps``, atomically (write to
+    a temporary folder, then rename), keeping only the latest checkpoint."""
+
+    def __init__(self, folder: Path, every_steps: int) -> None:
+        self.folder = folder
+        self.every_steps = int(every_steps)
+
+    def save(self, model, meta: dict[str, Any]) -> None:
+        staging = self.folder.with_name(self.folder.name + ".tmp")
+        if staging.exists():
+            for path in staging.iterdir():
+                path.unlink()
+        staging.mkdir(parents=True, exist_ok=True)
+        model.save(staging / CHECKPOINT_MODEL)
+        model.save_replay_buffer(staging / CHECKPOINT_BUFFER)
+        (staging / CHECKPOINT_META).write_text(json.dumps(meta, indent=2))
+        old = self.folder.with_name(self.folder.name + ".old")
+        if self.folder.exists():
+            self.folder.rename(old)
+        staging.rename(self.folder)
+        if old.exists():
+            for path in old.iterdir():
+                path.unlink()
+            old.rmdir()
+
+
+def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer,
+                   run_meta: dict[str, Any], started: float):
+    import gymnasium as gym
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    from ctr_core.learning import CurriculumCallback, ReachEvalCallback
+
+    eval_env = gym.make("CTRReach-v0", max_episode_steps=config.max_episode_steps,
+                        **config.eval_env_kwargs())
+    evaluation = ReachEvalCallback(eval_env, config.eval["every_steps"],
+                                   config.eval["episodes"], out / "eval.csv",
+                                   seed=config.eval["seed"], verbose=1)
+
+    class CheckpointCallback(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self._next = 0
+
+        def _on_training_start(self) -> None:
+            every = checkpointer.every_steps
+            self._next = (self.num_timesteps // every + 1) * every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self._next:
+                self._next += checkpointer.every_steps
+                meta = dict(run_meta, steps=int(self.num_timesteps),
+                            wall_s=run_meta["wall_s"] + time.perf_counter() - started)
+                checkpointer.save(self.model, meta)
+            return True
+
+    return CallbackList([CurriculumCallback(), evaluation, CheckpointCallback()])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", type=Path, help="training/configs/NAME.yaml")
+    parser.add_argument("--steps", type=int, help="total env steps (default: the config's)")
+    parser.add_argument("--out", type=Path, help="run folder")
+    parser.add_argument("--resume", type=Path, help="continue the run in this folder")
+    parser.add_argument("--seed", type=int, help="seed (default: the config's)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.logger import configure
+
+    from ctr_core.learning import training_envs
+
+    resume_meta = None
+    if args.resume is not None:
+        out = args.resume
+        checkpoint = out / "checkpoints"
+        if not (checkpoint / CHECKPOINT_META).exists():
+            parser.error(f"no checkpoint to resume in {checkpoint}")
+        resume_meta = json.loads((checkpoint / CHECKPOINT_META).read_text())
+        config = load_config(out / "config.yaml")
+        if args.steps is not None:
+            config.total_steps = args.steps
+    else:
+        if args.config is None:
+            parser.error("--config is required unless --resume is given")
+        config = load_config(args.config)
+        if args.seed is not None:
+            config.seed = args.seed
+        if args.steps is not None:
+            config.total_steps = args.steps
+        out = args.out or Path("training/runs") / f"{config.name}-seed{config.seed}"
+        if (out / "checkpoints").exists():
+            parser.error(f"{out} holds a run already: use --resume {out} or another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        config.save(out / "config.yaml")
+
+    env = training_envs(config.env_kwargs(), config.algo["n_envs"], config.seed,
+                        config.max_episode_steps)
+    if resume_meta is None:
+        model = build_model(config, env, out)
+        done_steps = 0
+        wall_before = 0.0
+    else:
+        model = DDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
+        model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
+        done_steps = int(resume_meta["steps"])
+        wall_before = float(resume_meta["wall_s"])
+        print(f"resuming {out} at step {done_steps} ({wall_before:.0f} s so far)")
+    model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
+    run_meta = {"config": config.name, "seed": config.seed, "wall_s": wall_before}
+    started = time.perf_counter()
+    callbacks = make_callbacks(config, out, Checkpointer(out / "checkpoints",
+                                                         config.checkpoint_every), run_meta,
+                               started)
+    remaining = config.total_steps - done_steps
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=callbacks,
+                    reset_num_timesteps=resume_meta is None,
+                    progress_bar=not args.no_progress)
+    wall_s = wall_before + time.perf_counter() - started
+    model.save(out / "model.zip")
+    steps = int(model.num_timesteps)
+    summary = {
+        "config": config.name,
+        "seed": config.seed,
+        "steps": steps,
+        "wall_s": round(wall_s, 1),
+        "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
+        "session_steps_per_s": round((steps - done_steps) / (time.perf_counter() - started), 1),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
+    env.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
