@@ -372,7 +372,7 @@ def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, m
     the summed torque is conserved along the robot and vanishes past the tip). Along it the
     dominant unknown (the tube whose base torsion turns the tube angles most) is sampled over
     its rigorous bound, the least coupled tube keeps zero base torsion, and sign changes of the
-    remaining tube's free-end residual bracket the equilibria.
+    free-end residuals of the dominant and the remaining tube bracket the equilibria.
 
     :return: (count, x (max_roots x 3), residual max-norm, det, energy)
     """
@@ -410,7 +410,8 @@ def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, m
         n_grid = min(2000, max(16, int(math.ceil(phase_range / grid_phase)) + 1))
         ratio = torsional[dominant] / torsional[other]
         x = np.zeros(3)
-        previous_value = 0.0
+        previous = np.zeros(2)
+        current = np.zeros(2)
         previous_t = 0.0
         for g in range(n_grid):
             t = -bound[dominant] + 2.0 * bound[dominant] * g / (n_grid - 1)
@@ -421,29 +422,40 @@ def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, m
                 x, q, n_seg, start, stop, kappa, present, total_bending, bending, torsional,
                 max_step, False,
             )
-            value = residual[other]
-            if g > 0 and (value == 0.0 or (value > 0.0) != (previous_value > 0.0)):
-                # Newton from the linear interpolation of the bracket.
+            current[0] = residual[other]
+            current[1] = residual[dominant]
+            for m in range(2):
+                # A sign change of either residual brackets an equilibrium. (With the least
+                # coupled tube's base torsion held at zero the two residuals need not vanish
+                # at the same point of the line, so both are watched; one Newton solve per
+                # bracket.)
+                if g == 0 or not (current[m] == 0.0
+                                  or (current[m] > 0.0) != (previous[m] > 0.0)):
+                    continue
+                if m == 1 and (current[0] == 0.0 or (current[0] > 0.0) != (previous[0] > 0.0)):
+                    continue
                 weight = 0.5
-                if value != previous_value:
-                    weight = previous_value / (previous_value - value)
+                if current[m] != previous[m]:
+                    weight = previous[m] / (previous[m] - current[m])
                 guess = np.zeros(3)
                 guess[dominant] = previous_t + weight * (t - previous_t)
                 guess[other] = -ratio * guess[dominant]
                 root, status, res, det, _ = newton(
                     guess, q, robot, max_step, tolerance, max_iterations, False, 1.0
                 )
-                if status == STATUS_CONVERGED and count < max_roots:
-                    duplicate = False
-                    for r in range(count):
-                        if np.max(np.abs(roots[r] - root)) < 1e-6:
-                            duplicate = True
-                    if not duplicate:
-                        roots[count] = root
-                        residuals[count] = res
-                        dets[count] = det
-                        count += 1
-            previous_value = value
+                if status != STATUS_CONVERGED or count >= max_roots:
+                    continue
+                duplicate = False
+                for r in range(count):
+                    if np.max(np.abs(roots[r] - root)) < 1e-6:
+                        duplicate = True
+                if not duplicate:
+                    roots[count] = root
+                    residuals[count] = res
+                    dets[count] = det
+                    count += 1
+            previous[0] = current[0]
+            previous[1] = current[1]
             previous_t = t
     for r in range(count):
         energies[r] = shape(roots[r], q, robot, max_step, 1.0, False)[3]

@@ -24,6 +24,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from ctr_core.evaluation import run_episodes
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
 
@@ -119,40 +120,6 @@ class CurriculumCallback(BaseCallback):
         if self.num_timesteps - self._last_sync >= self.sync_every:
             self._sync()
         return True
-
-
-def run_episodes(env: gym.Env, act: Any, episodes: int, seed: int) -> dict[str, float]:
-    """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
-    limit) and summarise the final true errors (m) and the success rate.
-
-    :param env: a ``CTRReach-v0`` env with its TimeLimit wrapper
-    :param act: deterministic policy on the observation dict
-    :param episodes: number of episodes
-    :param seed: seed of the first reset (goals and noise)
-    """
-    errors = []
-    successes = []
-    steps = []
-    observation, info = env.reset(seed=seed)
-    for episode in range(episodes):
-        if episode > 0:
-            observation, info = env.reset()
-        for step in range(1, 100_000):
-            observation, _, terminated, truncated, info = env.step(act(observation))
-            if terminated or truncated:
-                break
-        errors.append(info["error"])
-        successes.append(info["is_success"])
-        steps.append(step)
-    errors_mm = np.array(errors) * 1e3
-    return {
-        "episodes": int(episodes),
-        "mean_error_mm": float(errors_mm.mean()),
-        "error_var_mm2": float(errors_mm.var()),
-        "median_error_mm": float(np.median(errors_mm)),
-        "success_rate": float(np.mean(successes)),
-        "mean_episode_steps": float(np.mean(steps)),
-    }
 
 
 class ReachEvalCallback(BaseCallback):

@@ -1,0 +1,90 @@
+"""Roll-outs of a deterministic policy on CTRReach-v0: reaching episodes (Table II) and path
+following with the goal advanced on a clock (Figs. 7-8). No torch or SB3 needed."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+
+Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
+
+
+def run_episodes(env: gym.Env, act: Any, episodes: int, seed: int) -> dict[str, float]:
+    """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
+    limit) and summarise the final true errors (m) and the success rate.
+
+    :param env: a ``CTRReach-v0`` env with its TimeLimit wrapper
+    :param act: deterministic policy on the observation dict
+    :param episodes: number of episodes
+    :param seed: seed of the first reset (goals and noise)
+    """
+    errors = []
+    successes = []
+    steps = []
+    observation, info = env.reset(seed=seed)
+    for episode in range(episodes):
+        if episode > 0:
+            observation, info = env.reset()
+        for step in range(1, 100_000):
+            observation, _, terminated, truncated, info = env.step(act(observation))
+            if terminated or truncated:
+                break
+        errors.append(info["error"])
+        successes.append(info["is_success"])
+        steps.append(step)
+    errors_mm = np.array(errors) * 1e3
+    return {
+        "episodes": int(episodes),
+        "mean_error_mm": float(errors_mm.mean()),
+        "error_var_mm2": float(errors_mm.var()),
+        "median_error_mm": float(np.median(errors_mm)),
+        "success_rate": float(np.mean(successes)),
+        "mean_episode_steps": float(np.mean(steps)),
+    }
+
+
+def follow_path(env: gym.Env, act: Policy, points: np.ndarray, steps_per_goal: int = 20,
+                approach_steps: int = 150, seed: int | None = None,
+                start_joints: np.ndarray | None = None) -> dict:
+    """Track ``points`` by moving the goal every ``steps_per_goal`` steps, with no success
+    feedback (the paper's open-loop goal stream).
+
+    The robot first gets ``approach_steps`` to reach the first point; tracking errors are the
+    true tip errors at the end of each later goal's steps.
+
+    :param env: a ``CTRReach-v0`` env (its time limit and termination are ignored)
+    :param act: deterministic policy on the observation dict
+    :param points: (N, 3) goals (m)
+    :return: ``mean_tracking_error_mm``, ``max_tracking_error_mm``,
+        ``mean_step_error_mm`` (every step), and the desired/achieved arrays (m)
+    """
+    base = env.unwrapped
+    points = np.asarray(points, dtype=float)
+    options = {"goal": points[0]}
+    if start_joints is not None:
+        options["joints"] = start_joints
+    observation, _ = base.reset(seed=seed, options=options)
+    achieved = []
+    step_errors = []
+    segment_errors = []
+    for index, point in enumerate(points):
+        base.set_goal(point)
+        observation["desired_goal"] = np.asarray(point, dtype=np.float32)
+        for _ in range(approach_steps if index == 0 else steps_per_goal):
+            observation, _, _, _, info = base.step(act(observation))
+            step_errors.append(info["error"])
+        achieved.append(base.tip)
+        if index > 0:
+            segment_errors.append(info["error"])
+    segment_mm = np.array(segment_errors) * 1e3
+    return {
+        "points": int(len(points)),
+        "steps_per_goal": int(steps_per_goal),
+        "mean_tracking_error_mm": float(segment_mm.mean()),
+        "max_tracking_error_mm": float(segment_mm.max()),
+        "mean_step_error_mm": float(np.mean(step_errors[approach_steps:]) * 1e3),
+        "desired": points,
+        "achieved": np.array(achieved),
+    }

@@ -1,0 +1,121 @@
+"""Goal paths for path following (line, circle, waypoints), in metres in the robot base frame.
+
+The defaults lie inside the workspace of the default (Table I) robot, whose tips fill a shell
+about 60-140 mm from the z axis for z between 80 and 400 mm.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_CIRCLE_CENTER = (0.10, 0.0, 0.25)
+DEFAULT_CIRCLE_RADIUS = 0.02
+DEFAULT_CIRCLE_NORMAL = (0.0, 0.0, 1.0)
+DEFAULT_LINE_START = (0.09, -0.02, 0.22)
+DEFAULT_LINE_END = (0.11, 0.02, 0.28)
+DEFAULT_POINTS = 40
+
+
+class PathKind(str, Enum):
+    CIRCLE = "circle"
+    LINE = "line"
+    WAYPOINTS = "waypoints"
+
+
+def _vector(value, name: str) -> np.ndarray:
+    vector = np.asarray(value, dtype=float)
+    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        raise ValueError(f"{name} must be 3 finite coordinates, got {value!r}")
+    return vector
+
+
+def _count(n_points: int) -> int:
+    if int(n_points) != n_points or n_points < 2:
+        raise ValueError(f"n_points must be an integer >= 2, got {n_points}")
+    return int(n_points)
+
+
+def circle(center=DEFAULT_CIRCLE_CENTER, radius: float = DEFAULT_CIRCLE_RADIUS,
+           normal=DEFAULT_CIRCLE_NORMAL, n_points: int = DEFAULT_POINTS) -> np.ndarray:
+    """Points on a circle, counter-clockwise about ``normal``, first point repeated not.
+
+    :param center: circle centre (m)
+    :param radius: radius (m), > 0
+    :param normal: plane normal (any length)
+    :param n_points: points on the circle
+    :return: (n_points, 3) array
+    """
+    center = _vector(center, "center")
+    normal = _vector(normal, "normal")
+    n_points = _count(n_points)
+    if not (math.isfinite(radius) and radius > 0.0):
+        raise ValueError(f"radius must be positive, got {radius}")
+    length = np.linalg.norm(normal)
+    if length == 0.0:
+        raise ValueError("normal must not be zero")
+    normal = normal / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    first = np.cross(normal, helper)
+    first /= np.linalg.norm(first)
+    second = np.cross(normal, first)
+    angles = 2.0 * math.pi * np.arange(n_points) / n_points
+    return center + radius * (np.cos(angles)[:, None] * first + np.sin(angles)[:, None] * second)
+
+
+def line(start=DEFAULT_LINE_START, end=DEFAULT_LINE_END,
+         n_points: int = DEFAULT_POINTS) -> np.ndarray:
+    """Evenly spaced points from ``start`` to ``end`` (both included), (n_points, 3)."""
+    start = _vector(start, "start")
+    end = _vector(end, "end")
+    fractions = np.linspace(0.0, 1.0, _count(n_points))[:, None]
+    return start + fractions * (end - start)
+
+
+def load_waypoints(path: str | Path) -> np.ndarray:
+    """Waypoints from a CSV file of ``x,y,z`` rows in metres (an optional header row).
+
+    :raises ValueError: unreadable file, a row that is not three finite numbers, or < 1 row
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as handle:
+            rows = list(csv.reader(handle))
+    except OSError as error:
+        raise ValueError(f"{path}: cannot read waypoints: {error}") from None
+    points = []
+    for number, row in enumerate(rows, start=1):
+        cells = [cell.strip() for cell in row]
+        if not any(cells) or cells[0].startswith("#"):
+            continue
+        try:
+            values = [float(cell) for cell in cells]
+        except ValueError:
+            if number == 1 and not points:
+                continue  # header
+            raise ValueError(f"{path}:{number}: expected x,y,z numbers, got {row!r}") from None
+        if len(values) != 3 or not all(math.isfinite(value) for value in values):
+            raise ValueError(f"{path}:{number}: expected 3 finite numbers, got {row!r}")
+        points.append(values)
+    if not points:
+        raise ValueError(f"{path}: no waypoints")
+    return np.array(points)
+
+
+def make_path(kind: PathKind | str, *, center=DEFAULT_CIRCLE_CENTER,
+              radius: float = DEFAULT_CIRCLE_RADIUS, normal=DEFAULT_CIRCLE_NORMAL,
+              start=DEFAULT_LINE_START, end=DEFAULT_LINE_END, n_points: int = DEFAULT_POINTS,
+              waypoints_file: str | Path | None = None) -> np.ndarray:
+    """One entry point for the path types (used by follow_path.py and the trajectory node)."""
+    kind = PathKind(kind)
+    if kind is PathKind.CIRCLE:
+        return circle(center, radius, normal, n_points)
+    if kind is PathKind.LINE:
+        return line(start, end, n_points)
+    if waypoints_file is None:
+        raise ValueError("path 'waypoints' needs a waypoints_file")
+    return load_waypoints(waypoints_file)
