@@ -55,6 +55,8 @@ def build_model(config: TrainingConfig, env, out: Path):
             "net_arch": list(algo["net_arch"]),
             "features_extractor_class": GoalErrorExtractor,
             "features_extractor_kwargs": GoalErrorExtractor.kwargs_for(config.scaling),
+            # The fused CPU Adam step is about a third cheaper than the default loop.
+            "optimizer_kwargs": {"fused": True},
         },
         tensorboard_log=None,
         seed=config.seed,
