@@ -365,14 +365,81 @@ def torsion_bounds(q, robot):
 
 
 @njit(cache=True)
+def _add_root(root, residual, det, roots, residuals, dets, count):
+    """Append an equilibrium unless it is already known; returns the new count."""
+    if count >= roots.shape[0]:
+        return count
+    for r in range(count):
+        if np.max(np.abs(roots[r] - root)) < 1e-6:
+            return count
+    roots[count] = root
+    residuals[count] = residual
+    dets[count] = det
+    return count + 1
+
+
+@njit(cache=True)
+def _scan_line(q, robot, max_step, tolerance, max_iterations, n_grid, axes, bound, ratio,
+               roots, residuals, dets, count):
+    """Sample the torque-free line x_dominant = t, x_other = -ratio t, x_weakest = 0 over
+    |t| <= bound at n_grid points; Newton-polish every bracket where the free-end residual of
+    the other or of the dominant tube changes sign. Returns the new root count.
+
+    With the least coupled tube's base torsion held at zero the two residuals need not vanish
+    at the same point of the line, so both are watched (one Newton solve per bracket).
+    """
+    lengths, curved_lengths, precurvatures, bending, torsional = robot_rows(robot)
+    n_seg, start, stop, kappa, present, total_bending = segments(
+        q, lengths, curved_lengths, precurvatures, bending
+    )
+    dominant, other, weakest = axes
+    x = np.zeros(3)
+    previous = np.zeros(2)
+    previous_t = 0.0
+    for g in range(n_grid):
+        t = -bound + 2.0 * bound * g / (n_grid - 1)
+        x[dominant] = t
+        x[weakest] = 0.0
+        x[other] = -ratio * t
+        residual, _ = shoot(x, q, n_seg, start, stop, kappa, present, total_bending, bending,
+                            torsional, max_step, False)
+        current = (residual[other], residual[dominant])
+        bracket = -1
+        for m in range(2):
+            if g > 0 and (current[m] == 0.0 or (current[m] > 0.0) != (previous[m] > 0.0)):
+                bracket = m
+                break
+        if bracket >= 0:
+            weight = 0.5
+            if current[bracket] != previous[bracket]:
+                weight = previous[bracket] / (previous[bracket] - current[bracket])
+            guess = np.zeros(3)
+            guess[dominant] = previous_t + weight * (t - previous_t)
+            guess[other] = -ratio * guess[dominant]
+            root, status, res, det, _ = newton(guess, q, robot, max_step, tolerance,
+                                               max_iterations, False, 1.0)
+            if status == STATUS_CONVERGED:
+                count = _add_root(root, res, det, roots, residuals, dets, count)
+        previous[0] = current[0]
+        previous[1] = current[1]
+        previous_t = t
+    return count
+
+
+@njit(cache=True)
 def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, max_roots):
     """All equilibria a scan along the dominant base torsion finds, each polished by Newton.
 
     The scan runs on the torque-free plane sum_i k_it x_i = 0 (every equilibrium lies on it:
     the summed torque is conserved along the robot and vanishes past the tip). Along it the
     dominant unknown (the tube whose base torsion turns the tube angles most) is sampled over
-    its rigorous bound, the least coupled tube keeps zero base torsion, and sign changes of the
-    free-end residuals of the dominant and the remaining tube bracket the equilibria.
+    its rigorous bound at ``grid_phase`` radians of twist, the least coupled tube keeps zero
+    base torsion (see :func:`_scan_line`).
+
+    The signs of det(d residual / d x) over all equilibria sum to +1 (the degree of the
+    shooting map); another sum means a bracket was missed (two close roots in one grid
+    interval), and the scan is repeated on a 4x, then 16x finer grid. A pair of close roots
+    both missed leaves the sum at +1: such near-fold pairs can go unreported.
 
     :return: (count, x (max_roots x 3), residual max-norm, det, energy)
     """
@@ -385,14 +452,10 @@ def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, m
     count = 0
     if bound.max() == 0.0:
         # No two curved tubes overlap: zero torsion is the only equilibrium.
-        x, status, res, det, _ = newton(
-            np.zeros(3), q, robot, max_step, tolerance, max_iterations, False, 1.0
-        )
+        x, status, res, det, _ = newton(np.zeros(3), q, robot, max_step, tolerance,
+                                        max_iterations, False, 1.0)
         if status == STATUS_CONVERGED:
-            roots[0] = x
-            residuals[0] = res
-            dets[0] = det
-            count = 1
+            count = _add_root(x, res, det, roots, residuals, dets, count)
     else:
         # Twist lever of each tube's base torsion: transmission plus exposed part.
         lever = np.empty(3)
@@ -403,60 +466,19 @@ def find_equilibria(q, robot, max_step, tolerance, max_iterations, grid_phase, m
         if weakest == dominant:
             weakest = (dominant + 1) % 3
         other = 3 - dominant - weakest
-        n_seg, start, stop, kappa, present, total_bending = segments(
-            q, lengths, curved_lengths, precurvatures, bending
-        )
         phase_range = 2.0 * (lever[dominant] + lever[other])
-        n_grid = min(2000, max(16, int(math.ceil(phase_range / grid_phase)) + 1))
         ratio = torsional[dominant] / torsional[other]
-        x = np.zeros(3)
-        previous = np.zeros(2)
-        current = np.zeros(2)
-        previous_t = 0.0
-        for g in range(n_grid):
-            t = -bound[dominant] + 2.0 * bound[dominant] * g / (n_grid - 1)
-            x[dominant] = t
-            x[weakest] = 0.0
-            x[other] = -ratio * t
-            residual, _ = shoot(
-                x, q, n_seg, start, stop, kappa, present, total_bending, bending, torsional,
-                max_step, False,
-            )
-            current[0] = residual[other]
-            current[1] = residual[dominant]
-            for m in range(2):
-                # A sign change of either residual brackets an equilibrium. (With the least
-                # coupled tube's base torsion held at zero the two residuals need not vanish
-                # at the same point of the line, so both are watched; one Newton solve per
-                # bracket.)
-                if g == 0 or not (current[m] == 0.0
-                                  or (current[m] > 0.0) != (previous[m] > 0.0)):
-                    continue
-                if m == 1 and (current[0] == 0.0 or (current[0] > 0.0) != (previous[0] > 0.0)):
-                    continue
-                weight = 0.5
-                if current[m] != previous[m]:
-                    weight = previous[m] / (previous[m] - current[m])
-                guess = np.zeros(3)
-                guess[dominant] = previous_t + weight * (t - previous_t)
-                guess[other] = -ratio * guess[dominant]
-                root, status, res, det, _ = newton(
-                    guess, q, robot, max_step, tolerance, max_iterations, False, 1.0
-                )
-                if status != STATUS_CONVERGED or count >= max_roots:
-                    continue
-                duplicate = False
-                for r in range(count):
-                    if np.max(np.abs(roots[r] - root)) < 1e-6:
-                        duplicate = True
-                if not duplicate:
-                    roots[count] = root
-                    residuals[count] = res
-                    dets[count] = det
-                    count += 1
-            previous[0] = current[0]
-            previous[1] = current[1]
-            previous_t = t
+        for refinement in range(3):
+            spacing = grid_phase / 4.0 ** refinement
+            n_grid = min(8000, max(16, int(math.ceil(phase_range / spacing)) + 1))
+            count = _scan_line(q, robot, max_step, tolerance, max_iterations, n_grid,
+                               (dominant, other, weakest), bound[dominant], ratio, roots,
+                               residuals, dets, count)
+            degree = 0
+            for r in range(count):
+                degree += 1 if dets[r] > 0.0 else (-1 if dets[r] < 0.0 else 0)
+            if degree == 1 or count >= max_roots:
+                break
     for r in range(count):
         energies[r] = shape(roots[r], q, robot, max_step, 1.0, False)[3]
     return count, roots, residuals, dets, energies
