@@ -105,8 +105,8 @@ def coupling_matrix(kappa_row, total_bending, bending, torsional):
 
 
 @njit(cache=True)
-def bending_energy_density(theta, kappa_row, total_bending, bending):
-    """W = (sum k kappa^2 - |sum k kappa e^{i theta}|^2 / K) / 2 on one segment."""
+def _bending_sums(theta, kappa_row, bending):
+    """(sum k kappa^2, sum k kappa cos theta, sum k kappa sin theta) over the tubes."""
     squares = 0.0
     cos_sum = 0.0
     sin_sum = 0.0
@@ -115,8 +115,15 @@ def bending_energy_density(theta, kappa_row, total_bending, bending):
         squares += weight * kappa_row[j]
         cos_sum += weight * math.cos(theta[j])
         sin_sum += weight * math.sin(theta[j])
+    return squares, cos_sum, sin_sum
+
+
+@njit(cache=True)
+def bending_energy_density(theta, kappa_row, total_bending, bending):
+    """W = (sum k kappa^2 - |sum k kappa e^{i theta}|^2 / K) / 2 on one segment."""
     if total_bending <= 0.0:
         return 0.0
+    squares, cos_sum, sin_sum = _bending_sums(theta, kappa_row, bending)
     return 0.5 * (squares - (cos_sum * cos_sum + sin_sum * sin_sum) / total_bending)
 
 
@@ -168,14 +175,7 @@ def _torsion_rates(y, out, coupling, present, with_jacobian):
 @njit(cache=True)
 def _shape_rates(y, out, coupling, present, kappa_row, total_bending, bending, torsional):
     _torsion_rates(y, out, coupling, present, False)
-    ux = 0.0
-    uy = 0.0
-    squares = 0.0
-    for j in range(3):
-        weight = bending[j] * kappa_row[j]
-        squares += weight * kappa_row[j]
-        ux += weight * math.cos(y[j])
-        uy += weight * math.sin(y[j])
+    squares, ux, uy = _bending_sums(y[0:3], kappa_row, bending)
     # Energy density: W = (sum k kappa^2 - K |u|^2) / 2 plus the torsion terms.
     energy_rate = 0.5 * (squares - (ux * ux + uy * uy) / total_bending)
     for i in range(3):
