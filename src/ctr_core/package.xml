@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ctr_core</name>
+  <version>0.1.0</version>
+  <description>Kinematics of concentric tube robots: robot descriptions and a fast
+    forward-kinematics solver. Plain Python, no ROS dependency at run time.</description>
+  <maintainer email="ctr@example.com">CTR project</maintainer>
+  <license>TODO</license>
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- numba and gymnasium have no rosdep keys for every platform: install them with pip
+       (requirements.txt at the repository root). -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

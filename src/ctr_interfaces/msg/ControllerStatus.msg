@@ -1,0 +1,34 @@
+# State of a tip-position controller after its last control step.
+
+# Time of the control step; frame_id names the frame of goal and tip (the robot base).
+std_msgs/Header header
+
+# Desired tip position (m).
+geometry_msgs/Point goal
+
+# Measured or simulated tip position at this step (m).
+geometry_msgs/Point tip
+
+# Euclidean distance between goal and tip (m).
+float64 error
+
+# Distance below which the goal counts as reached (m).
+float64 goal_tolerance
+
+# True when error <= goal_tolerance.
+bool success
+
+# False until a goal has been received; goal, error and success are meaningless while false.
+bool has_goal
+
+# Name of the controller that produced this status (e.g. the policy's name).
+string controller
+
+# Number of control steps taken since the current goal was received.
+uint64 steps
+
+# Number of joint commands rejected (out of joint limits or malformed) since start.
+uint64 rejected_commands
+
+# Wall-clock duration of the last control step (s).
+float64 step_time
