@@ -221,3 +221,14 @@ def test_bad_options_are_rejected() -> None:
         env.reset(options={"joints": [0.1, 0, 0, 0, 0, 0]})
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"speed": 1})
+
+
+def test_substeps_apply_the_increment_repeatedly() -> None:
+    env = CTRReachEnv(substeps=3)
+    env.reset(seed=0, options={"joints": [-0.2, -0.15, -0.005, 0.0, 0.0, 0.0]})
+    before = env.joints
+    env.step(np.array([-0.5, 0.0, 0.0, 0.2, 0.0, 0.0]))
+    np.testing.assert_allclose(env.joints - before, [-1.5e-3, 0, 0, 3 * 0.2 * math.radians(5),
+                                                     0, 0], atol=1e-12)
+    with pytest.raises(ValueError, match="substeps"):
+        CTRReachEnv(substeps=0)

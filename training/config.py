@@ -27,6 +27,9 @@ DEFAULT_ALGO: dict[str, Any] = {
     "net_arch": [128, 128, 128],
     # 0.65 mm and 0.025 rad in units of the 1 mm / 5 deg action bound.
     "action_noise_std": [0.65, 0.65, 0.65, 0.2865, 0.2865, 0.2865],
+    # The HER paper's DDPG regularisers (baselines defaults): actor action L2, target clipping.
+    "action_l2": 1.0,
+    "clip_target": True,
     "her_n_sampled_goal": 4,
     "her_goal_selection_strategy": "future",
 }
@@ -39,6 +42,7 @@ DEFAULT_ENV: dict[str, Any] = {
     "noise": None,
     "max_extension_step": 1.0e-3,
     "max_rotation_step": 0.0872664626,
+    "substeps": 1,
     "resample_start": False,
 }
 DEFAULT_EVAL: dict[str, Any] = {"every_steps": 10_000, "episodes": 100, "seed": 12345}

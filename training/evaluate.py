@@ -30,7 +30,7 @@ def evaluate(policy: Path, episodes: int, seed: int, noise: str | None,
                    representation=runtime.representation, curriculum="constant",
                    final_tolerance=runtime.goal_tolerance, noise=noise,
                    max_extension_step=float(runtime.action_scale[0]),
-                   max_rotation_step=float(runtime.action_scale[3]),
+                   max_rotation_step=float(runtime.action_scale[3]), substeps=runtime.substeps,
                    resample_start=resample_start, robot=robot)
     summary = run_episodes(env, runtime.act, episodes, seed)
     summary.update({"policy": str(policy), "seed": seed, "noise": noise,

@@ -42,13 +42,13 @@ def git_commit() -> str | None:
 def load_model(model_path: Path, config):
     """Load a trained DDPG + HER model for inference (HER needs an env; a small buffer)."""
     import gymnasium as gym
-    from stable_baselines3 import DDPG
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import ctr_core  # noqa: F401  (registers CTRReach-v0)
+    from ctr_core.learning import HerDDPG
 
     env = DummyVecEnv([lambda: gym.make("CTRReach-v0", **config.env_kwargs())])
-    return DDPG.load(model_path, env=env, device="cpu", custom_objects={"buffer_size": 1000})
+    return HerDDPG.load(model_path, env=env, device="cpu", custom_objects={"buffer_size": 1000})
 
 
 def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
@@ -96,7 +96,8 @@ def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path
             "low": -1.0,
             "high": 1.0,
             "scale": [env["max_extension_step"]] * 3 + [env["max_rotation_step"]] * 3,
-            "units": "m, rad per step at action +1",
+            "units": "m, rad per substep at action +1",
+            "substeps": int(env.get("substeps", 1)),
         },
         "network": {"n_layers": len(linears), "activation": "relu",
                     "output_activation": "tanh",

@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 import ctr_core
 from ctr_core import trajectories
@@ -92,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
                    curriculum="constant", final_tolerance=runtime.goal_tolerance,
                    noise=None if args.noise == "none" else args.noise,
                    max_extension_step=float(runtime.action_scale[0]),
-                   max_rotation_step=float(runtime.action_scale[3]), robot=robot)
+                   max_rotation_step=float(runtime.action_scale[3]),
+                   substeps=runtime.substeps, robot=robot)
     result = follow_path(env, runtime.act, points, args.steps_per_goal, seed=args.seed)
     print(f"mean_tracking_error_mm {result['mean_tracking_error_mm']:.3f} "
           f"(max {result['max_tracking_error_mm']:.3f}, {len(points)} points, "

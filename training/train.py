@@ -30,13 +30,12 @@ CHECKPOINT_META = "meta.json"
 
 
 def build_model(config: TrainingConfig, env, out: Path):
-    from stable_baselines3 import DDPG
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from ctr_core.learning import CurriculumHerReplayBuffer, GoalErrorExtractor
+    from ctr_core.learning import CurriculumHerReplayBuffer, GoalErrorExtractor, HerDDPG
 
     algo = config.algo
-    return DDPG(
+    return HerDDPG(
         "MultiInputPolicy",
         env,
         learning_rate=algo["learning_rate"],
@@ -47,6 +46,8 @@ def build_model(config: TrainingConfig, env, out: Path):
         gamma=algo["gamma"],
         train_freq=algo["train_freq"],
         gradient_steps=algo["gradient_steps"],
+        action_l2=algo["action_l2"],
+        clip_target=algo["clip_target"],
         action_noise=NormalActionNoise(np.zeros(6), np.asarray(algo["action_noise_std"])),
         replay_buffer_class=CurriculumHerReplayBuffer,
         replay_buffer_kwargs={"n_sampled_goal": algo["her_n_sampled_goal"],
@@ -139,10 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3 import DDPG
     from stable_baselines3.common.logger import configure
 
-    from ctr_core.learning import training_envs
+    from ctr_core.learning import HerDDPG, training_envs
 
     resume_meta = None
     if args.resume is not None:
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         done_steps = 0
         wall_before = 0.0
     else:
-        model = DDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
+        model = HerDDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
         model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
         done_steps = int(resume_meta["steps"])
         wall_before = float(resume_meta["wall_s"])

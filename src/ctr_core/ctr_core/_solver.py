@@ -629,7 +629,7 @@ def shape(x, q, robot, max_step, sample_step, record):
 
 @njit(cache=True)
 def solve(q, x0, use_warm_start, robot, max_step, tolerance, max_iterations, grid_phase,
-           max_phase_step):
+          max_phase_step):
     """Warm continuation, or the minimum-energy equilibrium, and its tip pose.
 
     :return: (x, converged, residual, det, energy, snapped, position, rotation)
@@ -661,7 +661,7 @@ def solve(q, x0, use_warm_start, robot, max_step, tolerance, max_iterations, gri
 
 @njit(cache=True)
 def solve_batch(joints, warm, use_warm_start, robot, max_step, tolerance, max_iterations,
-                 grid_phase, max_phase_step):
+                grid_phase, max_phase_step):
     n = joints.shape[0]
     x_out = np.empty((n, 3))
     converged = np.zeros(n, dtype=np.bool_)

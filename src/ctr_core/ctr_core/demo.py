@@ -42,7 +42,8 @@ def set_equal_axes(axes, points: np.ndarray) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", default="outputs/demo", help="output folder (default %(default)s)")
+    parser.add_argument("--out", default="outputs/demo",
+                        help="output folder (default %(default)s)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

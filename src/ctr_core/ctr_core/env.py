@@ -82,7 +82,9 @@ class CTRReachEnv(gym.Env):
     | 0-2   | delta beta_1..3        | ``max_extension_step`` (m)   |
     | 3-5   | delta alpha_1..3       | ``max_rotation_step`` (rad)  |
 
-    The new joints are projected onto the valid joint space (eqs. 3-4).
+    The increment is applied ``substeps`` times per step (each a continuation solve; the
+    authors' environment applied its action 10 times), and the new joints are projected onto
+    the valid joint space (eqs. 3-4) after each.
 
     ## Observation Space
     Goal-env ``Dict``:
@@ -116,7 +118,8 @@ class CTRReachEnv(gym.Env):
     ``curriculum_steps`` (N_ts, 200,000), ``curriculum_step_scale`` (curriculum steps per env
     step: the number of vectorised envs, so the schedule follows the total step count),
     ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
-    ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``resample_start``,
+    ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
+    ``resample_start``,
     ``robot_file`` or ``robot``.
 
     ## Version History
@@ -136,6 +139,7 @@ class CTRReachEnv(gym.Env):
         noise: SensorNoise | str | dict | None = None,
         max_extension_step: float = 1e-3,
         max_rotation_step: float = math.radians(5.0),
+        substeps: int = 1,
         resample_start: bool = False,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
@@ -152,6 +156,9 @@ class CTRReachEnv(gym.Env):
                             ("max_rotation_step", max_rotation_step)):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be positive, got {value}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps}")
+        self.substeps = int(substeps)
         self.curriculum_step_scale = int(curriculum_step_scale)
         self.noise = SensorNoise.from_option(noise)
         self.action_scale = np.array([max_extension_step] * 3 + [max_rotation_step] * 3)
@@ -296,14 +303,21 @@ class CTRReachEnv(gym.Env):
         action = np.asarray(action, dtype=float)
         if action.shape != (6,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 6 finite numbers, got {action!r}")
-        target = self.robot.clip(state.joints + np.clip(action, -1.0, 1.0) * self.action_scale)
-        result = self.robot.forward(target, warm_start=state.base_torsion)
-        if result.converged:
-            # A step the model cannot solve leaves the robot where it was.
-            self._state = result
+        increment = np.clip(action, -1.0, 1.0) * self.action_scale
+        snapped = False
+        converged = True
+        for _ in range(self.substeps):
+            target = self.robot.clip(state.joints + increment)
+            result = self.robot.forward(target, warm_start=state.base_torsion)
+            snapped |= result.snapped
+            converged &= result.converged
+            if not result.converged:
+                break  # a step the model cannot solve leaves the robot where it was
+            state = result
+        self._state = state
         self.curriculum_step += self.curriculum_step_scale
         tolerance = self.goal_tolerance
         observation = self._observation(tolerance)
-        info = self._info(observation, tolerance, result.snapped, result.converged)
+        info = self._info(observation, tolerance, snapped, converged)
         reward = 0.0 if info["is_success"] else -1.0
         return observation, reward, info["is_success"], False, info

@@ -11,7 +11,7 @@ import numpy as np
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 
 
-def run_episodes(env: gym.Env, act: Any, episodes: int, seed: int) -> dict[str, float]:
+def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int) -> dict[str, float]:
     """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
     limit) and summarise the final true errors (m) and the success rate.
 

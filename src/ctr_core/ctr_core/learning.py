@@ -1,5 +1,8 @@
 """stable-baselines3 pieces for training on ``CTRReach-v0`` (imports torch and SB3).
 
+* :class:`HerDDPG` is SB3's DDPG with the two regularisers of the HER paper's DDPG (Andrychowicz
+  et al. 2017, used by the authors through OpenAI baselines): an L2 penalty on the actor's
+  actions and target values clipped to the range the sparse reward allows;
 * :class:`GoalErrorExtractor` forms the state of eq. 5 from the goal-env dict inside the
   network, so relabelled goals change the goal error the networks see;
 * :class:`CurriculumHerReplayBuffer` recomputes relabelled rewards with the tolerance stored in
@@ -18,15 +21,68 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import HerReplayBuffer
+import torch.nn.functional as F
+from stable_baselines3 import DDPG, HerReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from ctr_core.evaluation import run_episodes
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
+
+
+class HerDDPG(DDPG):
+    """DDPG with the HER paper's regularisers.
+
+    :param action_l2: weight of the mean squared (normalised) action in the actor loss; keeps
+        the actor out of tanh saturation, where DDPG otherwise settles on bang-bang actions
+    :param clip_target: clip TD targets to [-1 / (1 - gamma), 0], the value range of the
+        sparse -1/0 reward
+    :param kwargs: passed to :class:`stable_baselines3.DDPG`
+    """
+
+    def __init__(self, *args: Any, action_l2: float = 1.0, clip_target: bool = True,
+                 **kwargs: Any) -> None:
+        self.action_l2 = float(action_l2)
+        self.clip_target = bool(clip_target)
+        super().__init__(*args, **kwargs)
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        lowest = -1.0 / (1.0 - self.gamma)
+        actor_losses, critic_losses = [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            with th.no_grad():
+                next_actions = self.actor_target(data.next_observations)
+                next_q = self.critic_target.q1_forward(data.next_observations, next_actions)
+                target = data.rewards + (1 - data.dones) * self.gamma * next_q
+                if self.clip_target:
+                    target = target.clamp(lowest, 0.0)
+            current_q = self.critic.q1_forward(data.observations, data.actions)
+            critic_loss = F.mse_loss(current_q, target)
+            critic_losses.append(critic_loss.item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            actions = self.actor(data.observations)
+            actor_loss = (-self.critic.q1_forward(data.observations, actions).mean()
+                          + self.action_l2 * actions.pow(2).mean())
+            actor_losses.append(actor_loss.item())
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
 
 
 class GoalErrorExtractor(BaseFeaturesExtractor):

@@ -42,6 +42,8 @@ class PolicyRuntime:
         self.representation = Representation(metadata["representation"])
         self.scaling = InputScaling(**metadata["scaling"])
         self.action_scale = np.asarray(metadata["action"]["scale"], dtype=np.float64)
+        # How often the env applied each increment per step (the policy expects the same).
+        self.substeps = int(metadata["action"].get("substeps", 1))
         self.goal_tolerance = float(metadata["goal_tolerance"])
         self.robot_digest = str(metadata["robot"]["digest"])
 
