@@ -70,10 +70,26 @@ def test_waypoints_csv(tmp_path: Path) -> None:
         trajectories.load_waypoints(empty)
 
 
-def test_default_paths_lie_in_the_workspace() -> None:
+def test_default_paths_are_reachable() -> None:
+    from scipy.optimize import least_squares
+
     robot = ctr_core.load_robot()
+    lengths = robot.lengths
     rng = np.random.default_rng(0)
-    tips = robot.forward_batch(np.array([robot.sample_joints(rng) for _ in range(6000)])).position
+    samples = np.array([robot.sample_joints(rng) for _ in range(3000)])
+    tips = robot.forward_batch(samples).position
+    # The valid extensions are a box in relative coordinates (eq. 12).
+    lower = np.array([-lengths[2], 0.0, 0.0, -10.0, -10.0, -10.0])
+    upper = np.array([0.0, lengths[1] - lengths[2], lengths[0] - lengths[1], 10.0, 10.0, 10.0])
+
+    def joints(z: np.ndarray) -> np.ndarray:
+        return np.array([z[0] - z[1] - z[2], z[0] - z[1], z[0], *z[3:]])
+
     for points in (trajectories.circle(), trajectories.line()):
-        nearest = np.linalg.norm(points[:, None, :] - tips[None], axis=2).min(axis=1)
-        assert nearest.max() < 0.006
+        for point in points[::4]:
+            start = samples[np.argmin(np.linalg.norm(tips - point, axis=1))]
+            z0 = np.array([start[2], start[2] - start[1], start[1] - start[0], *start[3:]])
+            fit = least_squares(lambda z: robot.forward(joints(z)).position - point,
+                                np.clip(z0, lower, upper), bounds=(lower, upper),
+                                diff_step=1e-6, xtol=1e-12, ftol=1e-12)
+            assert np.linalg.norm(fit.fun) < 1e-4, f"{point} not reached ({fit.fun})"

@@ -6,7 +6,7 @@
   <description>Kinematics of concentric tube robots: robot descriptions and a fast
     forward-kinematics solver. Plain Python, no ROS dependency at run time.</description>
   <maintainer email="ctr@example.com">CTR project</maintainer>
-  <license>TODO</license>
+  <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -6,7 +6,7 @@
   <description>Messages and services of the concentric tube robot stack: joint increments,
     controller status and the simulator's reset service.</description>
   <maintainer email="ctr@example.com">CTR project</maintainer>
-  <license>TODO</license>
+  <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
