@@ -51,7 +51,8 @@ class HerDDPG(DDPG):
         super().__init__(*args, **kwargs)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        self.policy.set_training_mode(True)
+        # No set_training_mode(True): the MLPs have no dropout or batch norm, and walking the
+        # module tree costs about a millisecond per call.
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         lowest = -1.0 / (1.0 - self.gamma)
         actor_losses, critic_losses = [], []
