@@ -23,10 +23,12 @@ multistable). Which one a call returns:
 
 Elastic stability: an equilibrium is reported ``stable`` when det(d u_z(tube ends) / d u_z(0))
 of the shooting map is positive. By the symplectic (Wronskian) identity of the Jacobi equation
-this determinant equals det U(base) of the Jacobi fields that satisfy the free-end conditions,
-so a negative value proves a conjugate point (instability, Ha et al. 2015; Gilbert et al. 2016).
-The tests check the criterion against the eigenvalues of an independently discretised energy
-Hessian.
+its sign is that of the end-condition Jacobi matrix at the base times the transmission-spring
+term, so a negative value proves instability (Ha et al. 2015; Gilbert et al. 2016); the sign
+is (-1)^(Morse index). det > 0 is therefore exact as long as no equilibrium has two unstable
+directions: true for the Table I robot (its outer tube is almost straight; the tests check the
+criterion against the eigenvalues of an independently discretised energy Hessian), not for
+every robot (three strongly curved, fully overlapping tubes can have index 2 and det > 0).
 """
 
 from __future__ import annotations
