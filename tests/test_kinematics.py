@@ -313,3 +313,25 @@ def test_invalid_warm_start_is_rejected(robot: Robot) -> None:
         robot.forward(robot.home_joints, warm_start=[0.0, float("nan"), 0.0])
     with pytest.raises(ValueError, match="warm_start"):
         robot.forward(robot.home_joints, warm_start=[0.0, 1.0])
+
+
+def test_move_equals_repeated_clip_and_continuation(robot: Robot) -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        start = robot.forward(robot.sample_joints(rng))
+        increment = rng.uniform(-1, 1, 6) * np.array([1e-3] * 3 + [math.radians(5)] * 3)
+        moved, completed = robot.move(start, increment, 7)
+        assert completed
+        state = start
+        snapped = False
+        for _ in range(7):
+            state = robot.forward(robot.clip(state.joints + increment),
+                                  warm_start=state.base_torsion)
+            snapped |= state.snapped
+        np.testing.assert_allclose(moved.joints, state.joints, atol=1e-15)
+        np.testing.assert_allclose(moved.position, state.position, atol=1e-12)
+        assert moved.snapped == snapped
+    with pytest.raises(InvalidJointsError):
+        robot.move(start, [0.0] * 5)
+    with pytest.raises(ValueError, match="substeps"):
+        robot.move(start, np.zeros(6), 0)

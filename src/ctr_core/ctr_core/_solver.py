@@ -708,6 +708,9 @@ def project_extensions(beta, lengths):
     """
     lower = np.array([-lengths[2], 0.0, 0.0])
     upper = np.array([0.0, lengths[1] - lengths[2], lengths[0] - lengths[1]])
+    gaps = np.array([beta[2], beta[2] - beta[1], beta[1] - beta[0]])
+    if np.all(gaps >= lower) and np.all(gaps <= upper):
+        return beta.copy()  # already valid: its own projection
     # beta = T z
     transform = np.array([[1.0, -1.0, -1.0], [1.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
     best = np.zeros(3)
@@ -744,3 +747,40 @@ def project_extensions(beta, lengths):
             best_distance = distance
             best = candidate
     return best
+
+
+@njit(cache=True)
+def walk(q, increment, substeps, x0, robot, max_step, tolerance, max_iterations, grid_phase,
+         max_phase_step):
+    """Apply ``increment`` ``substeps`` times, each projected onto the valid joints (rotations
+    wrapped) and solved by continuation; stops before a substep the model cannot solve.
+
+    :return: (joints, x, converged, residual, det, energy, snapped (any substep), position,
+        rotation) of the last solved substep
+    """
+    joints = q.copy()
+    x = x0.copy()
+    converged = True
+    snapped = False
+    residual = 0.0
+    det = 0.0
+    energy = 0.0
+    position = np.full(3, np.nan)
+    rotation = np.full((3, 3), np.nan)
+    for _ in range(substeps):
+        target = np.empty(6)
+        target[:3] = project_extensions(joints[:3] + increment[:3], robot[0])
+        for i in range(3, 6):
+            target[i] = (joints[i] + increment[i] + math.pi) % (2.0 * math.pi) - math.pi
+        new_x, ok, res, d, e, snap, p, rot = solve(
+            target, x, True, robot, max_step, tolerance, max_iterations, grid_phase,
+            max_phase_step,
+        )
+        if not ok:
+            converged = False
+            break
+        snapped = snapped or snap
+        joints = target
+        x = new_x
+        residual, det, energy, position, rotation = res, d, e, p, rot
+    return joints, x, converged, residual, det, energy, snapped, position, rotation

@@ -303,17 +303,10 @@ class CTRReachEnv(gym.Env):
         action = np.asarray(action, dtype=float)
         if action.shape != (6,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 6 finite numbers, got {action!r}")
-        increment = np.clip(action, -1.0, 1.0) * self.action_scale
-        snapped = False
-        converged = True
-        for _ in range(self.substeps):
-            target = self.robot.clip(state.joints + increment)
-            result = self.robot.forward(target, warm_start=state.base_torsion)
-            snapped |= result.snapped
-            converged &= result.converged
-            if not result.converged:
-                break  # a step the model cannot solve leaves the robot where it was
-            state = result
+        # A substep the model cannot solve leaves the robot where the last one put it.
+        state, converged = self.robot.move(
+            state, np.clip(action, -1.0, 1.0) * self.action_scale, self.substeps)
+        snapped = state.snapped and state is not self._state
         self._state = state
         self.curriculum_step += self.curriculum_step_scale
         tolerance = self.goal_tolerance

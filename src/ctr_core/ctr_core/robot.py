@@ -228,6 +228,34 @@ class Robot:
         return self._result(joints, x, converged, residual, det, energy, snapped, position,
                             rotation)
 
+    def move(self, start: ForwardResult, increment: np.ndarray,
+             substeps: int = 1) -> tuple[ForwardResult, bool]:
+        """Apply a joint increment ``substeps`` times from the equilibrium ``start``, each time
+        clipped to the valid joints and solved by continuation (one compiled call).
+
+        :param start: a converged equilibrium (its joints and base torsions)
+        :param increment: joint increment per substep (m, rad)
+        :param substeps: how many times to apply it (>= 1)
+        :return: (the equilibrium after the last substep the model could solve, with
+            ``snapped`` if any substep snapped; whether every substep was solved)
+        """
+        step = np.asarray(increment, dtype=float)
+        if step.shape != (N_JOINTS,) or not np.all(np.isfinite(step)):
+            raise InvalidJointsError(f"increment must be 6 finite numbers, got {increment!r}")
+        if not start.converged:
+            raise ValueError("start must be a converged equilibrium")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps}")
+        joints, x, completed, residual, det, energy, snapped, position, rotation = _solver.walk(
+            start.joints, step, int(substeps), start.base_torsion, self._arrays,
+            *self._numeric, self.max_phase_step,
+        )
+        if not np.isfinite(position).all():
+            return start, False  # not even the first substep could be solved
+        result = self._result(joints, x, True, residual, det, energy, snapped, position,
+                              rotation)
+        return result, bool(completed)
+
     def _result(self, joints, x, converged, residual, det, energy, snapped, position, rotation):
         return ForwardResult(
             joints=joints, position=position, rotation=rotation, base_torsion=x,
