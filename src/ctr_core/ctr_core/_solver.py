@@ -768,10 +768,7 @@ def walk(q, increment, substeps, x0, robot, max_step, tolerance, max_iterations,
     position = np.full(3, np.nan)
     rotation = np.full((3, 3), np.nan)
     for _ in range(substeps):
-        target = np.empty(6)
-        target[:3] = project_extensions(joints[:3] + increment[:3], robot[0])
-        for i in range(3, 6):
-            target[i] = (joints[i] + increment[i] + math.pi) % (2.0 * math.pi) - math.pi
+        target = clip_joints(joints + increment, robot[0])
         new_x, ok, res, d, e, snap, p, rot = solve(
             target, x, True, robot, max_step, tolerance, max_iterations, grid_phase,
             max_phase_step,
@@ -784,3 +781,14 @@ def walk(q, increment, substeps, x0, robot, max_step, tolerance, max_iterations,
         x = new_x
         residual, det, energy, position, rotation = res, d, e, p, rot
     return joints, x, converged, residual, det, energy, snapped, position, rotation
+
+
+@njit(cache=True)
+def clip_joints(joints, lengths):
+    """Nearest valid joints: extensions projected onto eqs. 3-4, rotations wrapped to
+    [-pi, pi)."""
+    clipped = np.empty(6)
+    clipped[:3] = project_extensions(joints[:3].copy(), lengths)
+    for i in range(3, 6):
+        clipped[i] = (joints[i] + math.pi) % (2.0 * math.pi) - math.pi
+    return clipped

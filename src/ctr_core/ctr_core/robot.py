@@ -174,10 +174,7 @@ class Robot:
         joints = self._as_joints(q)
         if not np.all(np.isfinite(joints)):
             raise InvalidJointsError(f"joints must be finite, got {joints.tolist()}")
-        clipped = np.empty(N_JOINTS)
-        clipped[:3] = _solver.project_extensions(joints[:3].copy(), self.lengths)
-        clipped[3:] = wrap_angle(joints[3:])
-        return clipped
+        return _solver.clip_joints(joints, self.lengths)
 
     def sample_joints(self, rng: np.random.Generator) -> np.ndarray:
         """Uniform sample of the valid joint space (the valid extensions form a box in the
