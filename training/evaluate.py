@@ -26,12 +26,8 @@ def evaluate(policy: Path, episodes: int, seed: int, noise: str | None,
              resample_start: bool = False, max_episode_steps: int = 150) -> dict:
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
-    env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps,
-                   representation=runtime.representation, curriculum="constant",
-                   final_tolerance=runtime.goal_tolerance, noise=noise,
-                   max_extension_step=float(runtime.action_scale[0]),
-                   max_rotation_step=float(runtime.action_scale[3]), substeps=runtime.substeps,
-                   resample_start=resample_start, robot=robot)
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps, noise=noise,
+                   resample_start=resample_start, robot=robot, **runtime.env_kwargs())
     summary = run_episodes(env, runtime.act, episodes, seed)
     summary.update({"policy": str(policy), "seed": seed, "noise": noise,
                     "goal_tolerance_mm": runtime.goal_tolerance * 1e3})

@@ -87,12 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, PolicyLoadError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    env = gym.make(ctr_core.ENV_ID, representation=runtime.representation,
-                   curriculum="constant", final_tolerance=runtime.goal_tolerance,
-                   noise=None if args.noise == "none" else args.noise,
-                   max_extension_step=float(runtime.action_scale[0]),
-                   max_rotation_step=float(runtime.action_scale[3]),
-                   substeps=runtime.substeps, robot=robot)
+    env = gym.make(ctr_core.ENV_ID, noise=None if args.noise == "none" else args.noise,
+                   robot=robot, **runtime.env_kwargs())
     result = follow_path(env, runtime.act, points, args.steps_per_goal, seed=args.seed)
     print(f"mean_tracking_error_mm {result['mean_tracking_error_mm']:.3f} "
           f"(max {result['max_tracking_error_mm']:.3f}, {len(points)} points, "

@@ -121,6 +121,18 @@ class PolicyRuntime:
         if self.action_scale.shape != (6,):
             raise PolicyLoadError(f"policy '{folder}': action scale must have 6 values")
 
+    def env_kwargs(self) -> dict[str, Any]:
+        """CTRReach-v0 keyword arguments that match what the policy was trained for: its
+        representation, action scaling and substeps, at its final tolerance (no curriculum)."""
+        return {
+            "representation": self.representation,
+            "curriculum": "constant",
+            "final_tolerance": self.goal_tolerance,
+            "max_extension_step": float(self.action_scale[0]),
+            "max_rotation_step": float(self.action_scale[3]),
+            "substeps": self.substeps,
+        }
+
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """Deterministic normalised action(s) in [-1, 1] (leading batch axes allowed)."""
         hidden = policy_input(observation, self.scaling).astype(np.float64)
