@@ -38,7 +38,10 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 .PHONY: setup test demo bench lock clean
 
-setup: $(STAMPS)/requirements $(STAMPS)/ctr_interfaces $(STAMPS)/ctr_core
+NODE_PACKAGES := ctr_sim_node ctr_trajectory_node ctr_policy_node ctr_bringup
+
+setup: $(STAMPS)/requirements $(STAMPS)/ctr_interfaces $(STAMPS)/ctr_core \
+	$(NODE_PACKAGES:%=$(STAMPS)/%)
 
 # --- the virtual environment -------------------------------------------------------------
 $(STAMPS)/venv:
@@ -88,6 +91,13 @@ $(STAMPS)/ctr_interfaces: $(STAMPS)/requirements $(IFACE_SRC) tools/fix_rosidl_p
 # --- ctr_core: plain Python, installed editable (source edits need no reinstall) -----------
 $(STAMPS)/ctr_core: $(STAMPS)/requirements $(CORE_META)
 	$(VPY) -m pip install --quiet --no-deps --editable $(CORE_DIR)
+	@touch $@
+
+# --- the ROS node packages (ament_python): editable, so their console scripts land in
+# .venv/bin (ros2 run on a ROS install finds them under install/<pkg>/lib/<pkg> after colcon).
+$(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
+		$(STAMPS)/ctr_core $(STAMPS)/ctr_interfaces
+	$(VPY) -m pip install --quiet --no-deps --no-build-isolation --editable src/ctr_$*
 	@touch $@
 
 # --- everyday targets ---------------------------------------------------------------------

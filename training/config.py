@@ -45,7 +45,7 @@ DEFAULT_ENV: dict[str, Any] = {
     "substeps": 1,
     "resample_start": False,
 }
-DEFAULT_EVAL: dict[str, Any] = {"every_steps": 10_000, "episodes": 100, "seed": 12345}
+DEFAULT_EVAL: dict[str, Any] = {"every_steps": 20_000, "episodes": 100, "seed": 12345}
 
 
 class ConfigError(ValueError):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,53 +15,9 @@ from ctr_core.joints import Representation
 from ctr_core.observation import make_observation
 from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
+from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 
-
-@dataclass(frozen=True)
-class SensorNoise:
-    """Zero-mean Gaussian measurement noise (standard deviations, SI units); 0 disables each.
-
-    :param rotation: rotation encoder noise (rad)
-    :param extension: extension encoder noise (m)
-    :param tracking: tip tracking noise per axis (m)
-    """
-
-    rotation: float = 0.0
-    extension: float = 0.0
-    tracking: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("rotation", "extension", "tracking"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"noise std '{name}' must be finite and >= 0, got {value}")
-
-    @classmethod
-    def paper(cls) -> "SensorNoise":
-        """The paper's noise-induced set: 1 deg rotation encoder, extension through a gear
-        ratio of 0.001 (0.001 x 1 deg), 0.8 mm tracking (EM tracker precision)."""
-        return cls(rotation=math.radians(1.0), extension=0.001 * math.radians(1.0),
-                   tracking=0.8e-3)
-
-    @classmethod
-    def from_option(cls, option: "SensorNoise | str | dict | None") -> "SensorNoise":
-        """``None``/``"none"``, ``"paper"``, a dict of stds, or an instance."""
-        if option is None or option == "none":
-            return cls()
-        if option == "paper":
-            return cls.paper()
-        if isinstance(option, cls):
-            return option
-        if isinstance(option, dict):
-            unknown = set(option) - {"rotation", "extension", "tracking"}
-            if unknown:
-                raise ValueError(f"unknown noise field(s) {sorted(unknown)}")
-            return cls(**{key: float(value) for key, value in option.items()})
-        raise ValueError(f"noise must be None, 'none', 'paper' or a dict of stds, got {option!r}")
-
-    @property
-    def enabled(self) -> bool:
-        return self.rotation > 0.0 or self.extension > 0.0 or self.tracking > 0.0
+__all__ = ["CTRReachEnv", "SensorNoise"]
 
 
 class CTRReachEnv(gym.Env):
@@ -152,16 +107,11 @@ class CTRReachEnv(gym.Env):
             raise ValueError(
                 f"curriculum_step_scale must be a positive integer, got {curriculum_step_scale}"
             )
-        for name, value in (("max_extension_step", max_extension_step),
-                            ("max_rotation_step", max_rotation_step)):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be positive, got {value}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps}")
-        self.substeps = int(substeps)
+        self.limits = StepLimits(max_extension_step, max_rotation_step, int(substeps))
+        self.substeps = self.limits.substeps
         self.curriculum_step_scale = int(curriculum_step_scale)
         self.noise = SensorNoise.from_option(noise)
-        self.action_scale = np.array([max_extension_step] * 3 + [max_rotation_step] * 3)
+        self.action_scale = self.limits.increment_bound
         self.resample_start = bool(resample_start)
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
@@ -175,7 +125,7 @@ class CTRReachEnv(gym.Env):
             "achieved_goal": goal_space,
             "desired_goal": goal_space,
         })
-        self._state: ForwardResult | None = None
+        self._sim: SimulatedRobot | None = None
         self.goal = np.zeros(3)
         self.goal_joints = np.zeros(6)
 
@@ -223,9 +173,9 @@ class CTRReachEnv(gym.Env):
         return self._require_state().position.copy()
 
     def _require_state(self) -> ForwardResult:
-        if self._state is None:
+        if self._sim is None:
             raise RuntimeError("call reset() first")
-        return self._state
+        return self._sim.state
 
     def _sample_goal(self) -> None:
         while True:
@@ -236,19 +186,9 @@ class CTRReachEnv(gym.Env):
                 self.goal = result.position.copy()
                 return
 
-    def _measure(self) -> tuple[np.ndarray, np.ndarray]:
-        state = self._require_state()
-        joints = state.joints
-        tip = state.position
-        if self.noise.enabled:
-            noise = self.np_random.normal(size=9)
-            joints = joints + np.concatenate([noise[:3] * self.noise.extension,
-                                              noise[3:6] * self.noise.rotation])
-            tip = tip + noise[6:9] * self.noise.tracking
-        return joints, tip
-
     def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
-        joints, tip = self._measure()
+        self._require_state()
+        joints, tip = self._sim.measure(self.np_random)
         return make_observation(joints, tip, self.goal, tolerance, self.representation)
 
     def _info(self, observation: dict[str, np.ndarray], tolerance: float, snapped: bool,
@@ -277,7 +217,7 @@ class CTRReachEnv(gym.Env):
             start = np.asarray(options["joints"], dtype=float)
             if not self.robot.is_valid(start):
                 raise ValueError(f"reset joints {start.tolist()} are not valid (eqs. 3-4)")
-        elif self._state is None or seed is not None:
+        elif self._sim is None or seed is not None:
             # A seeded reset restarts robot and curriculum, so that it is reproducible (a
             # training run re-synchronises the curriculum with set_curriculum_step).
             start = self.robot.home_joints
@@ -286,10 +226,10 @@ class CTRReachEnv(gym.Env):
         elif self.resample_start:
             start = self.robot.sample_joints(self.np_random)
         if start is not None:
-            state = self.robot.forward(start)
-            if not state.converged:
-                raise RuntimeError(f"no equilibrium found for start joints {start.tolist()}")
-            self._state = state
+            if self._sim is None:
+                self._sim = SimulatedRobot(self.robot, self.limits, self.noise, start)
+            else:
+                self._sim.reset(start)
         if "goal" in options:
             self.set_goal(options["goal"])
         else:
@@ -299,15 +239,13 @@ class CTRReachEnv(gym.Env):
         return observation, self._info(observation, tolerance, False, True)
 
     def step(self, action: np.ndarray):
-        state = self._require_state()
+        self._require_state()
         action = np.asarray(action, dtype=float)
         if action.shape != (6,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 6 finite numbers, got {action!r}")
         # A substep the model cannot solve leaves the robot where the last one put it.
-        state, converged = self.robot.move(
-            state, np.clip(action, -1.0, 1.0) * self.action_scale, self.substeps)
-        snapped = state.snapped and state is not self._state
-        self._state = state
+        outcome = self._sim.apply_delta(self.limits.delta_from_action(action))
+        snapped, converged = outcome.snapped, outcome.converged
         self.curriculum_step += self.curriculum_step_scale
         tolerance = self.goal_tolerance
         observation = self._observation(tolerance)

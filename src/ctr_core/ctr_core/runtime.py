@@ -16,6 +16,7 @@ import numpy as np
 
 from ctr_core.joints import Representation
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling, policy_input
+from ctr_core.simulation import StepLimits
 
 FORMAT = "ctr-ddpg-actor"
 FORMAT_VERSION = 1
@@ -142,6 +143,13 @@ class PolicyRuntime:
             hidden = np.tanh(hidden) if index == last else np.maximum(hidden, 0.0)
         return hidden
 
+    @property
+    def limits(self) -> StepLimits:
+        """The step bounds and substeps the policy was trained with."""
+        return StepLimits(float(self.action_scale[0]), float(self.action_scale[3]),
+                          self.substeps)
+
     def joint_delta(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The action as joint increments (delta beta_1..3 m, delta alpha_1..3 rad)."""
-        return self.act(observation) * self.action_scale
+        """The action as the joint delta of one control step (delta beta_1..3 m, delta
+        alpha_1..3 rad), as :class:`ctr_core.simulation.SimulatedRobot` applies it."""
+        return self.limits.delta_from_action(self.act(observation))

@@ -1,0 +1,1 @@
+"""Tip-position controller node: a learned DDPG actor or a Jacobian baseline."""

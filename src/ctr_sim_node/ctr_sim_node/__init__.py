@@ -1,0 +1,1 @@
+"""Simulated concentric tube robot node (joint deltas in; joints, tip, backbone out)."""

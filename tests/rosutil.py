@@ -1,0 +1,117 @@
+"""Helpers for tests that start ROS nodes as separate processes.
+
+Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test run's
+``ROS_DOMAIN_ID`` (the Makefile picks a random one; a random one is picked here otherwise), so
+parallel runs never see each other. Tests wait for log lines or for matching, never on sleeps
+alone.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+VENV_BIN = Path(sys.executable).parent
+_DOMAIN_ID = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
+
+
+def ros_env(**extra: str) -> dict[str, str]:
+    """Environment for a ROS process of this test run."""
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = _DOMAIN_ID
+    env["PYTHONUNBUFFERED"] = "1"
+    env.update(extra)
+    return env
+
+
+def executable(name: str) -> str:
+    """Path of a console script installed into the venv by ``make setup``."""
+    path = VENV_BIN / name
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `make setup`")
+    return str(path)
+
+
+class NodeProcess:
+    """A child process whose merged stdout/stderr is collected by a thread.
+
+    :param args: command line
+    :param name: label for error messages
+    """
+
+    def __init__(self, args: list[str], name: str | None = None, **env: str) -> None:
+        self.name = name or Path(args[0]).name
+        self.lines: list[str] = []
+        self._changed = threading.Condition()
+        self.process = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=ros_env(**env), start_new_session=True,
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            with self._changed:
+                self.lines.append(line.rstrip("\n"))
+                self._changed.notify_all()
+        with self._changed:
+            self._changed.notify_all()
+
+    @property
+    def output(self) -> str:
+        with self._changed:
+            return "\n".join(self.lines)
+
+    def wait_for(self, pattern: str, timeout: float = 30.0, start: int = 0) -> re.Match:
+        """Wait until a line matches ``pattern`` (a regex); fail with the output so far."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        index = start
+        with self._changed:
+            while True:
+                while index < len(self.lines):
+                    match = regex.search(self.lines[index])
+                    index += 1
+                    if match:
+                        return match
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or (self.process.poll() is not None
+                                      and not self._reader.is_alive()
+                                      and index >= len(self.lines)):
+                    raise TimeoutError(f"{self.name}: no line matching {pattern!r} within "
+                                       f"{timeout} s (exit code {self.process.poll()}); "
+                                       f"output:\n{self.output}")
+                self._changed.wait(min(remaining, 0.1))
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        """Send ``sig`` and wait for the exit code (SIGKILL after ``timeout``)."""
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+                raise TimeoutError(f"{self.name} ignored signal {sig}; output:\n{self.output}")
+        self._reader.join(5.0)
+        return self.process.returncode
+
+    def __enter__(self) -> "NodeProcess":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        self._reader.join(5.0)
