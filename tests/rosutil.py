@@ -115,3 +115,90 @@ class NodeProcess:
             self.process.kill()
             self.process.wait()
         self._reader.join(5.0)
+
+
+class TopicProbe:
+    """An rclpy node in the test process that records messages and publishes, spun by a
+    background thread, in a context of its own (use as a context manager).
+
+    ``subscribe(topic, type, qos)`` keeps every message with its receive time;
+    ``wait_for_messages(topic, count, timeout)`` waits for them; ``publisher(...)`` returns
+    a publisher after waiting until it has ``subscribers`` matched subscriptions.
+    """
+
+    def __init__(self, name: str = "test_probe") -> None:
+        os.environ.update({key: value for key, value in ros_env().items()
+                           if key.startswith("ROS_")})
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list] = {}
+        self.times: dict[str, list[float]] = {}
+        self._lock = threading.Condition()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # shutdown while spinning
+                if self.context.ok():
+                    raise
+                return
+
+    def subscribe(self, topic: str, message_type, qos=10) -> None:
+        with self._lock:
+            self.messages.setdefault(topic, [])
+            self.times.setdefault(topic, [])
+
+        def callback(message, topic=topic) -> None:
+            with self._lock:
+                self.messages[topic].append(message)
+                self.times[topic].append(time.monotonic())
+                self._lock.notify_all()
+
+        self.node.create_subscription(message_type, topic, callback, qos)
+
+    def wait_for_messages(self, topic: str, count: int = 1, timeout: float = 30.0,
+                          condition=None) -> list:
+        """Wait until ``count`` messages (that satisfy ``condition``, if given) arrived."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while True:
+                messages = [m for m in self.messages[topic] if condition is None or condition(m)]
+                if len(messages) >= count:
+                    return messages
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise TimeoutError(f"{len(messages)} of {count} messages on {topic} "
+                                       f"within {timeout} s")
+                self._lock.wait(min(remaining, 0.1))
+
+    def clear(self, topic: str) -> None:
+        with self._lock:
+            self.messages[topic].clear()
+            self.times[topic].clear()
+
+    def publisher(self, topic: str, message_type, qos=10, subscribers: int = 1,
+                  timeout: float = 30.0):
+        publisher = self.node.create_publisher(message_type, topic, qos)
+        deadline = time.monotonic() + timeout
+        while publisher.get_subscription_count() < subscribers:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no subscriber matched {topic} within {timeout} s")
+            time.sleep(0.02)
+        return publisher
+
+    def __enter__(self) -> "TopicProbe":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.context.try_shutdown()
+        self._thread.join(5.0)

@@ -44,3 +44,27 @@ def joint_features(joints: np.ndarray, representation: Representation | str) -> 
     features[..., 1::3] = np.sin(joints[..., 3:6])
     features[..., 2::3] = joints[..., 0:3]
     return features
+
+
+# Names of the six joints in the order of q (sensor_msgs/JointState of the ROS nodes).
+JOINT_NAMES = (
+    "tube_1_translation", "tube_2_translation", "tube_3_translation",
+    "tube_1_rotation", "tube_2_rotation", "tube_3_rotation",
+)
+
+
+def joints_from_named(names: list[str] | tuple[str, ...],
+                      positions: list[float] | np.ndarray) -> np.ndarray:
+    """The joint vector q from named positions (any order, extra names ignored).
+
+    :param names: joint names (see :data:`JOINT_NAMES`)
+    :param positions: one position per name (m, rad)
+    :raises ValueError: a joint of :data:`JOINT_NAMES` missing, or lengths that differ
+    """
+    if len(names) != len(positions):
+        raise ValueError(f"{len(names)} joint names but {len(positions)} positions")
+    index = {name: position for name, position in zip(names, positions)}
+    missing = [name for name in JOINT_NAMES if name not in index]
+    if missing:
+        raise ValueError(f"joint state lacks {missing}")
+    return np.array([index[name] for name in JOINT_NAMES], dtype=float)

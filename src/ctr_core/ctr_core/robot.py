@@ -84,6 +84,27 @@ class ForwardResult:
             return np.full((1, 3), np.nan)
         return self._robot._backbone_points(self.joints, self.base_torsion)
 
+    def tube_backbones(self) -> list[np.ndarray]:
+        """The backbone of each tube's exposed part, tube 1 (innermost) first: the points of
+        :attr:`backbone` from the base to arc length ``beta_i + L_i`` (where tube i ends),
+        the end point interpolated. Each entry is (M_i x 3, m)."""
+        points = self.backbone
+        if not self.converged:
+            return [points.copy() for _ in range(3)]
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0),
+                                                              axis=1))])
+        tubes = []
+        for end in self.joints[:3] + self._robot.lengths:
+            inside = arc < end
+            last = int(np.count_nonzero(inside))
+            if last >= len(arc):
+                tubes.append(points.copy())
+                continue
+            fraction = (end - arc[last - 1]) / max(arc[last] - arc[last - 1], 1e-12)
+            tip = points[last - 1] + fraction * (points[last] - points[last - 1])
+            tubes.append(np.vstack([points[:last], tip]))
+        return tubes
+
 
 @dataclass(frozen=True)
 class BatchResult:
@@ -260,6 +281,14 @@ class Robot:
             stable=bool(converged and det > 0.0), snapped=bool(snapped),
             shooting_det=float(det), _robot=self,
         )
+
+    def warm_up(self) -> None:
+        """Load (or compile) the solver's kernels now, so that the first real call is as fast
+        as the later ones (a node calls this before it starts taking commands)."""
+        state = self.forward(self.home_joints)
+        self.forward(self.home_joints, state.base_torsion)
+        self.move(state, np.zeros(N_JOINTS), 2)
+        state.tube_backbones()
 
     def equilibria(self, q: np.ndarray | list[float]) -> list[ForwardResult]:
         """Every equilibrium the global scan finds for q, lowest energy first."""

@@ -9,6 +9,7 @@ An exported policy directory holds ``actor.safetensors`` and ``policy.json``; se
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,18 @@ FORMAT = "ctr-ddpg-actor"
 FORMAT_VERSION = 1
 WEIGHTS_FILE = "actor.safetensors"
 METADATA_FILE = "policy.json"
+
+
+DEFAULT_POLICY = "ego_decay_robust"
+
+
+def default_policy_path(name: str = DEFAULT_POLICY) -> Path:
+    """A shipped policy: ``$CTR_POLICY_DIR/<name>`` when that variable is set, else
+    ``training/policies/<name>`` of the repository this ``ctr_core`` is installed from."""
+    root = os.environ.get("CTR_POLICY_DIR")
+    if root:
+        return Path(root) / name
+    return Path(__file__).resolve().parents[3] / "training" / "policies" / name
 
 
 class PolicyLoadError(RuntimeError):

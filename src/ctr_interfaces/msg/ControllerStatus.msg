@@ -27,7 +27,8 @@ string controller
 # Number of control steps taken since the current goal was received.
 uint64 steps
 
-# Number of joint commands rejected (out of joint limits or malformed) since start.
+# Number of inputs rejected since start (malformed or out-of-reach goals, non-finite
+# measurements, steps without a command).
 uint64 rejected_commands
 
 # Wall-clock duration of the last control step (s).

@@ -1,0 +1,68 @@
+"""Checks of user-supplied settings (ROS node parameters, CLI options) that name the setting in
+the error, so that a node can exit with one clear line. ROS-free: callers pass plain values."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+class ParameterError(ValueError):
+    """A setting has a value the program cannot run with; the message names it."""
+
+
+def real(name: str, value: Any, minimum: float | None = None, strict: bool = False) -> float:
+    """A finite number, >= ``minimum`` (> when ``strict``).
+
+    :raises ParameterError: not a finite number, or out of range
+    """
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    if minimum is not None and (number < minimum or (strict and number == minimum)):
+        relation = ">" if strict else ">="
+        raise ParameterError(f"{name} must be {relation} {minimum:g}, got {value!r}")
+    return number
+
+
+def integer(name: str, value: Any, minimum: int | None = None) -> int:
+    """An integer, >= ``minimum``.
+
+    :raises ParameterError: not an integer, or below ``minimum``
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"{name} must be an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ParameterError(f"{name} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def vector(name: str, value: Any, size: int) -> np.ndarray:
+    """``size`` finite numbers.
+
+    :raises ParameterError: another length, or a value that is not a finite number
+    """
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {size} numbers, got {value!r}") from None
+    if array.shape != (size,) or not np.all(np.isfinite(array)):
+        raise ParameterError(f"{name} must be {size} finite numbers, got {value!r}")
+    return array
+
+
+def choice(name: str, value: Any, options: tuple[str, ...] | list[str]) -> str:
+    """One of ``options``.
+
+    :raises ParameterError: anything else
+    """
+    if value not in options:
+        raise ParameterError(f"{name} must be one of {', '.join(options)}; got {value!r}")
+    return str(value)

@@ -1,0 +1,252 @@
+"""Tip-position controller: a trained DDPG actor (``controller:=policy``) or the damped
+least-squares baseline (``controller:=jacobian``), on the same topics.
+
+Every ``1 / rate_hz`` the node takes the latest measured joints and tip, builds the
+observation through ``ctr_core.observation.make_observation`` (the code the training env
+uses), and publishes one ``/ctr/joint_delta`` and one ``/ctr/status``. It acts only on
+measurements newer than its last command, so each command sees the effect of the one before
+(the simulated robot publishes its state as soon as it has applied a command). Without a goal
+it sends no motion.
+
+Goals (``/ctr/goal``) are rejected with a warning, and counted in ``/ctr/status``, when not
+finite, in a frame other than ``frame_id`` (an empty frame is taken as ``frame_id``), or out of
+reach: farther from the base than the innermost tube is long, or behind the base (z < 0).
+The controller then keeps the last accepted goal. The latest accepted goal wins.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from ctr_core import RobotDescriptionError, load_robot
+from ctr_core.baseline import JacobianController
+from ctr_core.joints import joints_from_named
+from ctr_core.observation import make_observation
+from ctr_core.parameters import ParameterError, choice, integer, real
+from ctr_core.runtime import PolicyLoadError, PolicyRuntime, default_policy_path
+from ctr_core.simulation import StepLimits
+from ctr_interfaces.msg import ControllerStatus, JointDelta
+
+RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+CONTROLLERS = ("policy", "jacobian")
+
+
+class PolicyNode(Node):
+    """ROS adapter of :class:`ctr_core.runtime.PolicyRuntime` and
+    :class:`ctr_core.baseline.JacobianController`."""
+
+    def __init__(self) -> None:
+        super().__init__("ctr_policy_node")
+        declarations = (
+            ("controller", "policy", "policy (a trained actor) | jacobian (model-based DLS)"),
+            ("policy", "", "exported policy directory; empty: the shipped robust ego-decay one"),
+            ("goal_tolerance", 1e-3, "goal tolerance (m): success threshold and policy input"),
+            ("rate_hz", 100.0, "control rate (Hz)"),
+            ("robot_file", "", "robot description YAML; empty: the paper's Table I robot"),
+            ("frame_id", "ctr_base", "frame goals must be given in"),
+            ("damping", 1e-3, "jacobian: damping lambda (m per normalised step)"),
+            ("gain", 0.5, "jacobian: fraction of the tip error corrected per step"),
+            ("max_extension_step", 1e-3, "jacobian: translation bound per substep (m)"),
+            ("max_rotation_step", math.radians(5.0), "jacobian: rotation bound per substep (rad)"),
+            ("substeps", 10, "jacobian: substeps per command (as the sim node)"),
+        )
+        for name, default, description in declarations:
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=True, dynamic_typing=True))
+        value = {name: parameter.value
+                 for name, parameter in self.get_parameters_by_prefix("").items()}
+        self.controller = choice("controller", value["controller"], CONTROLLERS)
+        self.goal_tolerance = real("goal_tolerance", value["goal_tolerance"], 0.0, strict=True)
+        rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
+        self.frame_id = str(value["frame_id"]) or "ctr_base"
+        try:
+            robot = load_robot(str(value["robot_file"]) or None)
+        except (RobotDescriptionError, OSError) as error:
+            raise ParameterError(f"robot_file: {error}") from None
+        self.reach = float(robot.lengths[0])
+        self.runtime: PolicyRuntime | None = None
+        self.baseline: JacobianController | None = None
+        if self.controller == "policy":
+            path = str(value["policy"]) or str(default_policy_path())
+            try:
+                self.runtime = PolicyRuntime.load(path, robot_digest=robot.description.digest())
+            except PolicyLoadError as error:
+                raise ParameterError(str(error)) from None
+            self.name = f"policy:{self.runtime.metadata.get('name', path)}"
+        else:
+            try:
+                limits = StepLimits(
+                    real("max_extension_step", value["max_extension_step"], 0.0, strict=True),
+                    real("max_rotation_step", value["max_rotation_step"], 0.0, strict=True),
+                    integer("substeps", value["substeps"], 1))
+                self.baseline = JacobianController(
+                    robot, limits, damping=real("damping", value["damping"], 0.0, strict=True),
+                    gain=real("gain", value["gain"], 0.0, strict=True))
+            except ValueError as error:
+                raise ParameterError(str(error)) from None
+            self.name = "jacobian"
+            robot.warm_up()
+
+        self.joints: np.ndarray | None = None
+        self.joints_stamp: Time | None = None
+        self.tip: np.ndarray | None = None
+        self.tip_stamp: Time | None = None
+        self.goal: np.ndarray | None = None
+        self.last_command: Time | None = None
+        self.steps = 0
+        self.rejected = 0
+        self.step_time = 0.0
+
+        self.delta_publisher = self.create_publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
+        self.status_publisher = self.create_publisher(ControllerStatus, "/ctr/status",
+                                                      RELIABLE_QOS)
+        self.joint_subscription = self.create_subscription(
+            JointState, "/ctr/joint_states", self.joint_state_callback, qos_profile_sensor_data)
+        self.tip_subscription = self.create_subscription(
+            PoseStamped, "/ctr/tip_pose", self.tip_callback, qos_profile_sensor_data)
+        self.goal_subscription = self.create_subscription(
+            PointStamped, "/ctr/goal", self.goal_callback, RELIABLE_QOS)
+        self.timer = self.create_timer(1.0 / rate, self.control_callback)
+        self.get_logger().info(f"controller {self.name} at {rate:g} Hz, tolerance "
+                               f"{self.goal_tolerance * 1e3:g} mm; waiting for a goal")
+
+    # Inputs ----------------------------------------------------------------------------------
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"{reason} ({self.rejected} rejected so far)",
+                                  throttle_duration_sec=1.0)
+
+    def joint_state_callback(self, message: JointState) -> None:
+        try:
+            joints = joints_from_named(list(message.name), list(message.position))
+        except ValueError as error:
+            self._reject(f"joint_states ignored: {error}")
+            return
+        if not np.all(np.isfinite(joints)):
+            self._reject("joint_states ignored: not finite")
+            return
+        self.joints = joints
+        self.joints_stamp = Time.from_msg(message.header.stamp)
+
+    def tip_callback(self, message: PoseStamped) -> None:
+        position = message.pose.position
+        tip = np.array([position.x, position.y, position.z])
+        if not np.all(np.isfinite(tip)):
+            self._reject("tip_pose ignored: not finite")
+            return
+        self.tip = tip
+        self.tip_stamp = Time.from_msg(message.header.stamp)
+
+    def goal_callback(self, message: PointStamped) -> None:
+        goal = np.array([message.point.x, message.point.y, message.point.z])
+        frame = message.header.frame_id
+        if not np.all(np.isfinite(goal)):
+            self._reject(f"goal rejected: not finite {goal.tolist()}")
+        elif frame not in ("", self.frame_id):
+            self._reject(f"goal rejected: frame '{frame}' is not '{self.frame_id}'")
+        elif np.linalg.norm(goal) > self.reach or goal[2] < 0.0:
+            self._reject(f"goal rejected: {goal.tolist()} m is out of reach (farther than "
+                         f"{self.reach:g} m from the base, or z < 0)")
+        else:
+            if self.goal is None or not np.array_equal(goal, self.goal):
+                self.steps = 0
+            self.goal = goal
+
+    # Control ---------------------------------------------------------------------------------
+
+    def _fresh(self) -> bool:
+        """Joints and tip measured after the last command was sent."""
+        if self.joints_stamp is None or self.tip_stamp is None:
+            return False
+        if self.last_command is None:
+            return True
+        return self.joints_stamp > self.last_command and self.tip_stamp > self.last_command
+
+    def control_callback(self) -> None:
+        if self.goal is None or not self._fresh():
+            self.publish_status()
+            return
+        started = time.perf_counter()
+        try:
+            delta = self.compute_delta(self.joints, self.tip, self.goal)
+        except RuntimeError as error:
+            self._reject(f"no command this step: {error}")
+            self.publish_status()
+            return
+        if not np.all(np.isfinite(delta)):
+            self._reject("no command this step: the controller returned non-finite values")
+            self.publish_status()
+            return
+        now = self.get_clock().now()
+        command = JointDelta()
+        command.header.stamp = now.to_msg()
+        command.header.frame_id = self.frame_id
+        command.delta_translation = [float(v) for v in delta[:3]]
+        command.delta_rotation = [float(v) for v in delta[3:]]
+        self.delta_publisher.publish(command)
+        self.last_command = now
+        self.steps += 1
+        self.step_time = time.perf_counter() - started
+        self.publish_status()
+
+    def compute_delta(self, joints: np.ndarray, tip: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """One control step's joint delta from measurements (m, rad)."""
+        if self.runtime is not None:
+            observation = make_observation(joints, tip, goal, self.goal_tolerance,
+                                           self.runtime.representation)
+            return self.runtime.joint_delta(observation)
+        return self.baseline.joint_delta(joints, tip, goal)
+
+    def publish_status(self) -> None:
+        status = ControllerStatus()
+        status.header.stamp = self.get_clock().now().to_msg()
+        status.header.frame_id = self.frame_id
+        status.has_goal = self.goal is not None
+        if self.goal is not None:
+            status.goal.x, status.goal.y, status.goal.z = (float(v) for v in self.goal)
+        if self.tip is not None:
+            status.tip.x, status.tip.y, status.tip.z = (float(v) for v in self.tip)
+        if self.goal is not None and self.tip is not None:
+            status.error = float(np.linalg.norm(self.tip - self.goal))
+            status.success = status.error <= self.goal_tolerance
+        status.goal_tolerance = self.goal_tolerance
+        status.controller = self.name
+        status.steps = self.steps
+        status.rejected_commands = self.rejected
+        status.step_time = self.step_time
+        self.status_publisher.publish(status)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    try:
+        node = PolicyNode()
+    except (ParameterError, ParameterException) as error:
+        print(f"ctr_policy_node: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

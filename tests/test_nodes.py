@@ -1,0 +1,214 @@
+"""The ROS nodes as separate processes: sim node state and commands, trajectory goals, startup
+errors. Each test waits for log lines or messages, never on sleeps alone."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rclpy.time import Time
+from rosutil import NodeProcess, TopicProbe, executable
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+import ctr_core
+from ctr_core.joints import JOINT_NAMES, joints_from_named
+from ctr_core.simulation import SimulatedRobot, StepLimits
+from ctr_interfaces.msg import JointDelta
+from ctr_interfaces.srv import Reset
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
+              "-p", "tracking_noise_std:=0", "-p", "rate_hz:=50"]
+
+
+def _position(message: PoseStamped) -> np.ndarray:
+    point = message.pose.position
+    return np.array([point.x, point.y, point.z])
+
+
+def _delta_message(delta: np.ndarray) -> JointDelta:
+    message = JointDelta()
+    message.header.frame_id = "ctr_base"
+    message.delta_translation = [float(v) for v in delta[:3]]
+    message.delta_rotation = [float(v) for v in delta[3:]]
+    return message
+
+
+def _newer(probe: TopicProbe, topic: str, time: Time):
+    """The first message on ``topic`` stamped after ``time`` (so it reflects what the node
+    had done by then)."""
+    return probe.wait_for_messages(
+        topic, condition=lambda m: Time.from_msg(m.header.stamp) > time)[0]
+
+
+def _counters(message: DiagnosticArray) -> dict[str, int]:
+    return {item.key: int(item.value) for item in message.status[0].values}
+
+
+def test_sim_node_state_commands_and_shape() -> None:
+    robot = ctr_core.load_robot()
+    with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
+            TopicProbe() as probe:
+        sim.wait_for("simulating")
+        probe.subscribe("/ctr/joint_states", JointState, qos_profile_sensor_data)
+        probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
+        probe.subscribe("/ctr/tip_pose", PoseStamped, qos_profile_sensor_data)
+        probe.subscribe("/ctr/markers", MarkerArray, LATCHED)
+        probe.subscribe("/ctr/backbone", Path, LATCHED)
+        probe.subscribe("/diagnostics", DiagnosticArray, 10)
+
+        # At start: full extension, the minimum-energy tip, frames and names as documented.
+        state = probe.wait_for_messages("/ctr/joint_states")[0]
+        assert tuple(state.name) == JOINT_NAMES and state.header.frame_id == "ctr_base"
+        np.testing.assert_array_equal(state.position, robot.home_joints)
+        home = robot.forward(robot.home_joints)
+        tip = probe.wait_for_messages("/ctr/tip_pose_true")[0]
+        np.testing.assert_allclose(_position(tip), home.position, atol=1e-12)
+        quaternion = tip.pose.orientation
+        np.testing.assert_allclose(
+            Rotation.from_quat([quaternion.x, quaternion.y, quaternion.z,
+                                quaternion.w]).as_matrix(), home.rotation, atol=1e-9)
+        markers = probe.wait_for_messages("/ctr/markers")[0].markers
+        assert len(markers) == 3
+        last = markers[0].points[-1]
+        np.testing.assert_allclose([last.x, last.y, last.z], home.position, atol=1e-6)
+        backbone = probe.wait_for_messages("/ctr/backbone")[0]
+        assert np.allclose(_position(backbone.poses[-1]), home.position, atol=1e-6)
+
+        # Commands: in bounds, far beyond them (limited, and past eqs. 3-4), and NaN.
+        rng = np.random.default_rng(7)
+        limits = StepLimits(1e-3, math.radians(5.0), 10)
+        deltas = [rng.uniform(-1, 1, 6) * limits.delta_bound for _ in range(25)]
+        deltas += [np.array([-1.0, 0.5, 0.2, 10.0, -10.0, 3.0])]  # huge, invalid extensions
+        deltas += [np.array([np.nan, 0, 0, 0, 0, 0]), np.array([0, 0, 0, np.inf, 0, 0])]
+        deltas += [rng.uniform(-1, 1, 6) * limits.delta_bound for _ in range(5)]
+        publisher = probe.publisher("/ctr/joint_delta", JointDelta, RELIABLE)
+        for delta in deltas:
+            publisher.publish(_delta_message(delta))
+            time.sleep(0.02)  # pace only (the sim keeps 10 commands); the check below waits
+        counters = _counters(probe.wait_for_messages(
+            "/diagnostics", condition=lambda m: _counters(m)["commands"]
+            + _counters(m)["rejected_commands"] == len(deltas))[-1])
+        assert counters["rejected_commands"] == 2 and counters["limited_commands"] >= 1
+
+        # The same commands applied by ctr_core give the same equilibrium (the state published
+        # after the last command is the newest one; wait for one published after that).
+        replay = SimulatedRobot(robot, limits)
+        for delta in deltas:
+            if np.all(np.isfinite(delta)):
+                replay.apply_delta(delta)
+        now = probe.node.get_clock().now()
+        final = _newer(probe, "/ctr/tip_pose_true", now)
+        np.testing.assert_allclose(_position(final), replay.state.position, atol=1e-9)
+        final_joints = _newer(probe, "/ctr/joint_states", now)
+        np.testing.assert_allclose(final_joints.position, replay.state.joints, atol=1e-12)
+
+        # Every joint sample published was finite and valid (eqs. 3-4).
+        for message in probe.messages["/ctr/joint_states"]:
+            joints = joints_from_named(message.name, message.position)
+            assert robot.is_valid(joints, tolerance=1e-9), joints
+
+        # Reset service: invalid joints are refused and change nothing; valid ones apply.
+        client = probe.node.create_client(Reset, "/ctr/reset")
+        assert client.wait_for_service(timeout_sec=30)
+        bad = Reset.Request(use_joints=True, joints=[0.1, 0, 0, 0, 0, 0])
+        result = client.call(bad, timeout_sec=30)
+        assert not result.success and "not valid" in result.message
+        good = Reset.Request(use_joints=False)
+        result = client.call(good, timeout_sec=30)
+        assert result.success
+        after_reset = _newer(probe, "/ctr/tip_pose_true", probe.node.get_clock().now())
+        np.testing.assert_allclose(_position(after_reset), home.position, atol=1e-9)
+        assert sim.stop() == 0
+
+
+def test_sim_node_noise_matches_its_parameters() -> None:
+    with NodeProcess([executable("ctr_sim_node"), "--ros-args", "-p", "rate_hz:=200",
+                      "-p", "tracking_noise_std:=0.002", "-p", "seed:=3"]) as sim, \
+            TopicProbe() as probe:
+        sim.wait_for("simulating")
+        probe.subscribe("/ctr/tip_pose", PoseStamped, qos_profile_sensor_data)
+        noisy = probe.wait_for_messages("/ctr/tip_pose", 300, timeout=60)
+        home = ctr_core.load_robot().forward(np.zeros(6)).position
+        errors = np.array([_position(message) - home for message in noisy])
+        assert np.all(np.abs(errors.mean(axis=0)) < 0.0006)
+        np.testing.assert_allclose(errors.std(axis=0), 0.002, rtol=0.2)
+        sim.stop()
+
+
+@pytest.mark.parametrize("path", ["circle", "line"])
+def test_trajectory_goals_lie_on_the_path(path: str) -> None:
+    if path == "circle":
+        arguments = ["-p", "center:=[0.1, 0.01, 0.24]", "-p", "radius:=0.015",
+                     "-p", "normal:=[0.0, 1.0, 1.0]"]
+    else:
+        arguments = ["-p", "start:=[0.09, -0.02, 0.22]", "-p", "end:=[0.11, 0.02, 0.3]"]
+    with NodeProcess([executable("ctr_trajectory_node"), "--ros-args", "-p", f"path:={path}",
+                      "-p", "n_points:=8", "-p", "period_s:=0.02", *arguments]) as node, \
+            TopicProbe() as probe:
+        node.wait_for("goals")
+        probe.subscribe("/ctr/goal", PointStamped, RELIABLE)
+        probe.subscribe("/ctr/desired_path", Path, LATCHED)
+        goals = np.array([[m.point.x, m.point.y, m.point.z]
+                          for m in probe.wait_for_messages("/ctr/goal", 12)])
+        desired = probe.wait_for_messages("/ctr/desired_path")[0]
+        assert len(desired.poses) == 8 and desired.header.frame_id == "ctr_base"
+        if path == "circle":
+            normal = np.array([0.0, 1.0, 1.0]) / math.sqrt(2.0)
+            offsets = goals - np.array([0.1, 0.01, 0.24])
+            np.testing.assert_allclose(np.linalg.norm(offsets, axis=1), 0.015, atol=1e-12)
+            np.testing.assert_allclose(offsets @ normal, 0.0, atol=1e-12)
+        else:
+            start, end = np.array([0.09, -0.02, 0.22]), np.array([0.11, 0.02, 0.3])
+            direction = (end - start) / np.linalg.norm(end - start)
+            along = (goals - start) @ direction
+            np.testing.assert_allclose(
+                goals, start + along[:, None] * direction, atol=1e-12)
+            assert np.all((along >= -1e-12) & (along <= np.linalg.norm(end - start) + 1e-12))
+        # Consecutive goals are consecutive path points (the stream advances one at a time).
+        points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                           for p in desired.poses])
+        indices = [int(np.argmin(np.linalg.norm(points - goal, axis=1))) for goal in goals]
+        steps = np.diff(indices) % 8
+        assert np.all(steps <= 1) and np.any(steps == 1)
+        node.stop()
+
+
+BAD_STARTS = [
+    ("ctr_sim_node", ["-p", "rate_hz:=-5.0"], "rate_hz must be > 0"),
+    ("ctr_sim_node", ["-p", "initial_joints:=[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]"],
+     "initial_joints"),
+    ("ctr_sim_node", ["-p", "robot_file:={bad_yaml}"], "outer_diameter"),
+    ("ctr_trajectory_node", ["-p", "path:=spiral"], "path must be one of"),
+    ("ctr_trajectory_node", ["-p", "path:=waypoints", "-p", "waypoints_file:=/nonexistent.csv"],
+     "cannot read waypoints"),
+    ("ctr_policy_node", ["-p", "controller:=mpc"], "controller must be one of"),
+    ("ctr_policy_node", ["-p", "policy:=/nonexistent/policy"], "no such directory"),
+]
+
+
+@pytest.mark.parametrize("name, arguments, message", BAD_STARTS)
+def test_bad_startup_exits_with_one_clear_line(name: str, arguments: list[str], message: str,
+                                               tmp_path) -> None:
+    table1 = (ctr_core.description.Path(ctr_core.__file__).parent / "robots" / "table1.yaml")
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text(table1.read_text().replace("outer_diameter: ", "outer_diameter: -", 1))
+    arguments = [argument.format(bad_yaml=bad_yaml) for argument in arguments]
+    with NodeProcess([executable(name), "--ros-args", *arguments]) as node:
+        code = node.process.wait(timeout=60)
+        node.stop()
+        assert code == 2, node.output
+        lines = [line for line in node.lines if line.strip()]
+        assert len(lines) == 1 and lines[0].startswith(f"{name}: error:"), node.output
+        assert message in lines[0], node.output
