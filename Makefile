@@ -36,7 +36,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 # this guard is inherited from another venv's process: never pass it on.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test demo bench lock clean
+.PHONY: setup test demo demo-model bench bench-loop lock clean
 
 NODE_PACKAGES := ctr_sim_node ctr_trajectory_node ctr_policy_node ctr_bringup
 
@@ -105,7 +105,13 @@ $(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
 test: setup
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q tests
 
+# The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) for a
+# bounded time; prints `mean tracking error: X mm` last. DEMO_ARGS, e.g. --controller jacobian.
 demo: setup
+	$(VPY) -m ctr_bringup.demo $(DEMO_ARGS)
+
+# The kinematic model alone: home tip, equilibria of a multistable configuration, a snap.
+demo-model: setup
 	$(VPY) -m ctr_core.demo
 
 bench: setup

@@ -21,6 +21,9 @@ import numpy as np
 from ctr_core.robot import N_JOINTS, Robot
 from ctr_core.simulation import StepLimits
 
+# The controllers a user can pick (the policy node's ``controller`` parameter).
+CONTROLLERS = ("policy", "jacobian")
+
 
 class JacobianController:
     """Damped least-squares tip-position controller.

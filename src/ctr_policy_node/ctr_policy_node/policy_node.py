@@ -32,7 +32,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from ctr_core import RobotDescriptionError, load_robot
-from ctr_core.baseline import JacobianController
+from ctr_core.baseline import CONTROLLERS, JacobianController
 from ctr_core.joints import joints_from_named
 from ctr_core.observation import make_observation
 from ctr_core.parameters import ParameterError, choice, integer, real
@@ -41,7 +41,6 @@ from ctr_core.simulation import StepLimits
 from ctr_interfaces.msg import ControllerStatus, JointDelta
 
 RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-CONTROLLERS = ("policy", "jacobian")
 
 
 class PolicyNode(Node):
@@ -233,18 +232,18 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
+    node = None
     try:
         node = PolicyNode()
+        rclpy.spin(node)
     except (ParameterError, ParameterException) as error:
         print(f"ctr_policy_node: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
         sys.exit(2)
-    try:
-        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # Ctrl-C, also while starting up
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
 
 

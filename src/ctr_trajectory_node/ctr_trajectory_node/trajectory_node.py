@@ -114,18 +114,18 @@ class TrajectoryNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
+    node = None
     try:
         node = TrajectoryNode()
+        rclpy.spin(node)
     except (ParameterError, ParameterException) as error:
         print(f"ctr_trajectory_node: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
         sys.exit(2)
-    try:
-        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # Ctrl-C, also while starting up
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
 
 

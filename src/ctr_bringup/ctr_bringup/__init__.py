@@ -1,0 +1,1 @@
+"""Parameters, launch file, launcher and bag recorder of the CTR stack."""

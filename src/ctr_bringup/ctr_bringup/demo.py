@@ -1,0 +1,147 @@
+"""``make demo``: the closed loop on a circle, recorded, then measured from the bag.
+
+Runs the stack with ``ctr_launch`` for ``--duration`` seconds: the sim with the paper's noise,
+the policy node with the shipped robust ego-decay policy (or ``--controller jacobian``), the
+trajectory node on the default circle, and the recorder. Then it reads the bag back and
+computes the tracking error from ``/ctr/tip_pose_true`` against ``/ctr/goal``, as
+``training/follow_path.py`` does: for every goal, the true tip at the end of its period.
+Goals issued during the first ``--settle`` seconds after the first command (the approach
+from full extension) are not counted. The last line printed is
+``mean tracking error: X mm``; the bag, a desired-vs-achieved plot and ``summary.json`` are
+left in the output folder, whose path is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from ctr_bringup import launcher
+from ctr_core.baseline import CONTROLLERS
+from ctr_core.evaluation import segment_tracking_errors
+
+
+def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Header times (s) and points (m) of goals, true tips and commands in a bag."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    wanted = {"/ctr/goal": "point", "/ctr/tip_pose_true": "pose", "/ctr/joint_delta": None}
+    streams: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        connections = [c for c in reader.connections if c.topic in wanted]
+        for connection, _, raw in reader.messages(connections=connections):
+            message = reader.deserialize(raw, connection.msgtype)
+            stamp = message.header.stamp
+            times, points = streams[connection.topic]
+            times.append(stamp.sec + stamp.nanosec * 1e-9)
+            kind = wanted[connection.topic]
+            if kind == "point":
+                point = message.point
+            elif kind == "pose":
+                point = message.pose.position
+            else:
+                points.append(np.zeros(3))
+                continue
+            points.append(np.array([point.x, point.y, point.z]))
+    result = {}
+    for topic, (times, points) in streams.items():
+        order = np.argsort(times, kind="stable")
+        result[topic] = (np.asarray(times)[order], np.asarray(points).reshape(-1, 3)[order])
+    return result
+
+
+def plot(desired: np.ndarray, achieved: np.ndarray, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    for axis, (a, b) in zip(axes, ((0, 1), (0, 2))):
+        axis.plot(desired[:, a] * 1e3, desired[:, b] * 1e3, "o", ms=4, mfc="none",
+                  label="desired")
+        axis.plot(achieved[:, a] * 1e3, achieved[:, b] * 1e3, ".-", ms=4, label="achieved")
+        axis.set_xlabel(f"{'xyz'[a]} (mm)")
+        axis.set_ylabel(f"{'xyz'[b]} (mm)")
+        axis.set_aspect("equal", adjustable="datalim")
+        axis.grid(alpha=0.3)
+    axes[0].legend()
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ctr_demo", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default: outputs/demo/run_<time>)")
+    parser.add_argument("--duration", type=float, default=45.0, help="run time (s)")
+    parser.add_argument("--settle", type=float, default=8.0,
+                        help="approach time after the first command, not counted (s)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="policy")
+    parser.add_argument("overrides", nargs="*", metavar="NODE.PARAM:=VALUE",
+                        help="more ctr_launch overrides")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    arguments = build_parser().parse_args(argv)
+    stamp = datetime.now().strftime("%Y%m%d_%H%M%S")
+    out = arguments.out or Path("outputs") / "demo" / f"run_{stamp}"
+    if out.exists() and any(out.iterdir()):
+        print(f"ctr_demo: error: output folder '{out}' is not empty", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / "bag"
+    domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
+    status = launcher.main(["--record", "--bag", str(bag), "--duration",
+                            str(arguments.duration), "--domain-id", domain,
+                            f"policy.controller:={arguments.controller}",
+                            *arguments.overrides])
+    if status != 0:
+        print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
+        return 1
+    streams = read_stream(bag)
+    goal_times, goals = streams["/ctr/goal"]
+    tip_times, tips = streams["/ctr/tip_pose_true"]
+    command_times, _ = streams["/ctr/joint_delta"]
+    if len(command_times) == 0:
+        print("ctr_demo: error: the controller sent no command", file=sys.stderr)
+        return 1
+    errors, desired, achieved = segment_tracking_errors(
+        goal_times, goals, tip_times, tips, start_time=command_times[0] + arguments.settle)
+    if len(errors) == 0:
+        print("ctr_demo: error: no goal after the approach: run longer", file=sys.stderr)
+        return 1
+    duration = command_times[-1] - command_times[0]
+    summary = {
+        "controller": arguments.controller,
+        "goals_counted": int(len(errors)),
+        "mean_tracking_error_mm": float(errors.mean() * 1e3),
+        "max_tracking_error_mm": float(errors.max() * 1e3),
+        "commands": int(len(command_times)),
+        "command_rate_hz": float((len(command_times) - 1) / duration) if duration > 0 else 0.0,
+        "bag": str(bag),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot(desired, achieved, out / "tracking.png",
+         f"{arguments.controller}: mean tracking error {summary['mean_tracking_error_mm']:.2f} mm"
+         f" ({len(errors)} goals)")
+    print(f"output folder: {out} (bag, tracking.png, summary.json)")
+    print(f"{summary['commands']} commands at {summary['command_rate_hz']:.1f} Hz, "
+          f"{len(errors)} goals counted, max error {summary['max_tracking_error_mm']:.2f} mm")
+    print(f"mean tracking error: {summary['mean_tracking_error_mm']:.2f} mm")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ctr_bringup</name>
+  <version>0.1.0</version>
+  <description>Parameters, launch file, launcher and bag recorder of the CTR stack.</description>
+  <maintainer email="ctr@example.com">CTR project</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ctr_interfaces</exec_depend>
+  <exec_depend>ctr_sim_node</exec_depend>
+  <exec_depend>ctr_policy_node</exec_depend>
+  <exec_depend>ctr_trajectory_node</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
