@@ -117,6 +117,10 @@ demo-model: setup
 bench: setup
 	$(VPY) benchmarks/bench_kinematics.py
 
+# Closed loop over ROS: rate, latency, step time, tracking (policy and jacobian side by side).
+bench-loop: setup
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) benchmarks/bench_loop.py
+
 # Regenerate constraints.txt (every package, exact versions) from requirements.txt alone, in
 # a scratch venv; run after changing a pin, then `make setup`.
 LOCK_VENV := $(BUILD)/lock-venv

@@ -181,6 +181,14 @@ class TopicProbe:
                                        f"within {timeout} s")
                 self._lock.wait(min(remaining, 0.1))
 
+    def snapshot(self) -> tuple[dict[str, list], dict]:
+        """Copies of the messages and receive times (monotonic s) so far, by topic."""
+        import numpy as np
+
+        with self._lock:
+            return ({topic: list(values) for topic, values in self.messages.items()},
+                    {topic: np.array(values) for topic, values in self.times.items()})
+
     def clear(self, topic: str) -> None:
         with self._lock:
             self.messages[topic].clear()

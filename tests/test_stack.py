@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from rosutil import NodeProcess, TopicProbe, executable
@@ -50,8 +51,15 @@ def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float) ->
             "/ctr/status", timeout=timeout,
             condition=lambda m: m.has_goal and m.success and m.steps > 0)[0]
         assert done.error <= 1e-3 and done.goal_tolerance == pytest.approx(1e-3)
-        tip = probe.messages["/ctr/tip_pose_true"][-1].pose.position
-        assert np.linalg.norm(np.array([tip.x, tip.y, tip.z]) - goal) <= 1e-3
+        # The true tip, published after that status, is within the tolerance too.
+        since = Time.from_msg(done.header.stamp)
+
+        def within(message: PoseStamped) -> bool:
+            tip = message.pose.position
+            return Time.from_msg(message.header.stamp) > since and \
+                np.linalg.norm(np.array([tip.x, tip.y, tip.z]) - goal) <= 1e-3
+
+        probe.wait_for_messages("/ctr/tip_pose_true", condition=within, timeout=10)
         assert stack.stop() == 0, stack.output
 
 

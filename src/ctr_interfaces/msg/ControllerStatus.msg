@@ -33,3 +33,7 @@ uint64 rejected_commands
 
 # Wall-clock duration of the last control step (s).
 float64 step_time
+
+# Age of the measurements the last command was computed from, at the time it was sent (s):
+# the joint_states -> joint_delta latency.
+float64 measurement_age

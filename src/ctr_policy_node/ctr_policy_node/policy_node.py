@@ -1,12 +1,13 @@
 """Tip-position controller: a trained DDPG actor (``controller:=policy``) or the damped
 least-squares baseline (``controller:=jacobian``), on the same topics.
 
-Every ``1 / rate_hz`` the node takes the latest measured joints and tip, builds the
-observation through ``ctr_core.observation.make_observation`` (the code the training env
-uses), and publishes one ``/ctr/joint_delta`` and one ``/ctr/status``. It acts only on
-measurements newer than its last command, so each command sees the effect of the one before
-(the simulated robot publishes its state as soon as it has applied a command). Without a goal
-it sends no motion.
+The node steps when new measurements arrive, at most ``rate_hz`` times a second. A step
+takes the latest measured joints and tip, builds the observation through
+``ctr_core.observation.make_observation`` (the code the training env uses), and publishes one
+``/ctr/joint_delta`` and one ``/ctr/status``. It acts only on measurements stamped after its
+last command, so each command sees the effect of the one before; with the simulated robot
+publishing at 100 Hz the loop runs at 100 Hz on measurements about a millisecond old. Without
+a goal it sends no motion (status still goes out at ``rate_hz``).
 
 Goals (``/ctr/goal``) are rejected with a warning, and counted in ``/ctr/status``, when not
 finite, in a frame other than ``frame_id`` (an empty frame is taken as ``frame_id``), or out of
@@ -104,10 +105,13 @@ class PolicyNode(Node):
         self.tip: np.ndarray | None = None
         self.tip_stamp: Time | None = None
         self.goal: np.ndarray | None = None
-        self.last_command: Time | None = None
+        self.last_command: Time | None = None  # measurements must be newer than this
+        self.next_step: float | None = None  # time (s) the next step is due, for the rate
         self.steps = 0
         self.rejected = 0
         self.step_time = 0.0
+        self.measurement_age = 0.0
+        self.period = 1.0 / rate
 
         self.delta_publisher = self.create_publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
         self.status_publisher = self.create_publisher(ControllerStatus, "/ctr/status",
@@ -140,6 +144,7 @@ class PolicyNode(Node):
             return
         self.joints = joints
         self.joints_stamp = Time.from_msg(message.header.stamp)
+        self.step_if_due()
 
     def tip_callback(self, message: PoseStamped) -> None:
         position = message.pose.position
@@ -149,6 +154,7 @@ class PolicyNode(Node):
             return
         self.tip = tip
         self.tip_stamp = Time.from_msg(message.header.stamp)
+        self.step_if_due()
 
     def goal_callback(self, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
@@ -175,10 +181,25 @@ class PolicyNode(Node):
             return True
         return self.joints_stamp > self.last_command and self.tip_stamp > self.last_command
 
-    def control_callback(self) -> None:
+    def step_if_due(self) -> bool:
+        """Step now if there is a goal, fresh measurements, and the period is over."""
         if self.goal is None or not self._fresh():
+            return False
+        now = self.get_clock().now().nanoseconds * 1e-9
+        # Steps on a grid of the period, with slack for the jitter of the measurements.
+        if self.next_step is not None and now < self.next_step - 0.25 * self.period:
+            return False
+        base = now if self.next_step is None else self.next_step
+        self.next_step = max(base + self.period, now + 0.5 * self.period)
+        self.step()
+        return True
+
+    def control_callback(self) -> None:
+        if not self.step_if_due():
             self.publish_status()
-            return
+
+    def step(self) -> None:
+        """One control step on the latest measurements."""
         started = time.perf_counter()
         try:
             delta = self.compute_delta(self.joints, self.tip, self.goal)
@@ -191,6 +212,8 @@ class PolicyNode(Node):
             self.publish_status()
             return
         now = self.get_clock().now()
+        oldest = min(self.joints_stamp.nanoseconds, self.tip_stamp.nanoseconds)
+        self.measurement_age = (now.nanoseconds - oldest) * 1e-9
         command = JointDelta()
         command.header.stamp = now.to_msg()
         command.header.frame_id = self.frame_id
@@ -227,6 +250,7 @@ class PolicyNode(Node):
         status.steps = self.steps
         status.rejected_commands = self.rejected
         status.step_time = self.step_time
+        status.measurement_age = self.measurement_age
         self.status_publisher.publish(status)
 
 

@@ -1,10 +1,11 @@
 """Simulated concentric tube robot: applies joint deltas, publishes joints, tip and shape.
 
-Each ``/ctr/joint_delta`` command is applied at once through ``ctr_core``'s
+Each ``/ctr/joint_delta`` command is applied when it arrives, through ``ctr_core``'s
 :class:`~ctr_core.simulation.SimulatedRobot` (limited per step, split into substeps,
-projected onto eqs. 3-4, solved by continuation), and the new state is published right away,
-so a controller sees the effect of its command before its next step. A timer republishes the
-state at ``rate_hz`` whether or not commands come.
+projected onto eqs. 3-4, solved by continuation). The state (measured joints and tip, true
+tip, one stamp) is published at ``rate_hz``, as a robot's sensors would: a controller that
+steps on each state it receives runs at that rate, and each state shows every command
+received before it.
 """
 
 from __future__ import annotations
@@ -155,7 +156,6 @@ class SimNode(Node):
                 f"({self.sim.failed_solves} so far)", throttle_duration_sec=1.0)
         if outcome.snapped:
             self.snaps += 1
-        self.publish_state()
 
     def reset_callback(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
         joints = np.array(request.joints, dtype=float) if request.use_joints \
