@@ -41,6 +41,45 @@ def executable(name: str) -> str:
     return str(path)
 
 
+# RTPS default port mapping (PB 7400, DG 250): domain d owns the 250 ports from 7400 + 250 d.
+RTPS_PORT_BASE = 7400
+RTPS_DOMAIN_GAIN = 250
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """Whether a DDS participant on this machine has bound a UDP port of ``domain_id``.
+
+    Fast DDS binds its unicast ports in the domain's range also with
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so this sees the nodes of other test runs and
+    nodes left running by an interrupted one (any user, this network namespace).
+    """
+    low = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue  # no IPv6, or not Linux: nothing known to be in use there
+        for row in rows:
+            port = int(row.split()[1].rsplit(":", 1)[1], 16)
+            if low <= port < low + RTPS_DOMAIN_GAIN:
+                return True
+    return False
+
+
+def unused_domain_id(preferred: str = _DOMAIN_ID) -> str:
+    """``preferred`` (this run's domain) if no participant uses it, else a free one in 1-100.
+
+    For tests that must see no foreign node at all (a recorder of every ``/ctr/`` topic).
+    Pass the result as ``ROS_DOMAIN_ID`` to :func:`ros_env` and :class:`NodeProcess`.
+    """
+    if not domain_in_use(int(preferred)):
+        return preferred
+    free = [domain for domain in range(1, 101) if not domain_in_use(domain)]
+    if not free:
+        raise RuntimeError("every ROS_DOMAIN_ID from 1 to 100 is in use on this machine")
+    return str(random.choice(free))
+
+
 class NodeProcess:
     """A child process whose merged stdout/stderr is collected by a thread.
 
@@ -111,9 +150,14 @@ class NodeProcess:
         return self
 
     def __exit__(self, *exc_info) -> None:
+        # SIGINT first, so that a launcher can stop its children; SIGKILL if it hangs.
         if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait()
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
         self._reader.join(5.0)
 
 

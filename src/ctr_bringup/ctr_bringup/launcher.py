@@ -18,6 +18,7 @@ same parameter file.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import shutil
 import signal
@@ -110,6 +111,21 @@ def parse_overrides(items: list[str]) -> dict[str, list[str]]:
     return overrides
 
 
+try:  # loaded here, not in the forked child (no imports between fork and exec)
+    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
+except OSError:
+    _LIBC = None
+PR_SET_PDEATHSIG = 1
+
+
+def _terminate_with_parent() -> None:
+    """In the child before exec: SIGTERM it if the launcher dies, even by SIGKILL (Linux
+    PR_SET_PDEATHSIG), so that no node outlives its launcher. Elsewhere Ctrl-C and SIGTERM
+    still stop the children in order."""
+    if _LIBC is not None:
+        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 class Stack:
     """The running processes, their forwarded output, and an orderly stop."""
 
@@ -127,11 +143,17 @@ class Stack:
     def start(self, label: str, command: list[str]) -> None:
         process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env=self.environment, start_new_session=True, bufsize=1)
+            env=self.environment, start_new_session=True, bufsize=1,
+            preexec_fn=_terminate_with_parent)
         self.processes[label] = process
-        reader = threading.Thread(target=self._forward, args=(label, process), daemon=True)
-        reader.start()
-        self._readers.append(reader)
+
+    def forward_output(self) -> None:
+        """Start forwarding every process's output (after all are started: no threads while
+        forking)."""
+        for label, process in self.processes.items():
+            reader = threading.Thread(target=self._forward, args=(label, process), daemon=True)
+            reader.start()
+            self._readers.append(reader)
 
     def _forward(self, label: str, process: subprocess.Popen) -> None:
         for line in process.stdout:
@@ -225,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         for label in ("record", "sim", "trajectory", "policy"):
             if label in commands:
                 stack.start(label, commands[label])
+        stack.forward_output()
         deadline = None if arguments.duration is None else time.monotonic() + arguments.duration
         while not interrupted.is_set():
             dead = stack.died()
