@@ -188,3 +188,25 @@ def test_training_envs_share_total_step_curriculum() -> None:
     steps = env.get_attr("curriculum_step")
     assert steps == [15, 15, 15]
     env.close()
+
+
+def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
+    from ctr_core.learning import CurriculumCallback
+
+    config_path = tmp_path / "noise.yaml"
+    config_path.write_text(yaml.safe_dump(dict(SMOKE_CONFIG, algo=dict(
+        SMOKE_CONFIG["algo"], action_noise_schedule="tolerance", action_noise_min_scale=0.1))))
+    config = load_config(config_path)
+    env = training_envs(config.env_kwargs(), 2, 0, 40)
+    model = train.build_model(config, env, tmp_path)
+    base = np.asarray(config.algo["action_noise_std"])
+    callback = CurriculumCallback(noise_std=base, noise_min_scale=0.1)
+    callback.init_callback(model)
+    schedule = GoalTolerance("linear", 0.020, 0.001, 2000)
+    for step, scale in ((0, 1.0), (1000, schedule(1000) / 0.020), (5000, 0.1)):
+        model.num_timesteps = step
+        callback._sync()
+        np.testing.assert_allclose(model.action_noise._sigma, base * scale)
+    with pytest.raises(ValueError):
+        CurriculumCallback(noise_std=base, noise_min_scale=0.0)
+    env.close()

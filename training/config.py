@@ -27,6 +27,10 @@ DEFAULT_ALGO: dict[str, Any] = {
     "net_arch": [128, 128, 128],
     # 0.65 mm and 0.025 rad in units of the 1 mm / 5 deg action bound.
     "action_noise_std": [0.65, 0.65, 0.65, 0.2865, 0.2865, 0.2865],
+    # constant: the std above throughout (the authors'); tolerance: the std times the goal
+    # tolerance in force over the initial one, floored at action_noise_min_scale.
+    "action_noise_schedule": "constant",
+    "action_noise_min_scale": 0.1,
     # The HER paper's DDPG regularisers (baselines defaults): actor action L2, target clipping.
     "action_l2": 1.0,
     "clip_target": True,

@@ -123,7 +123,15 @@ def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer
                 checkpointer.save(self.model, meta)
             return True
 
-    return CallbackList([CurriculumCallback(), evaluation, CheckpointCallback()])
+    algo = config.algo
+    if algo["action_noise_schedule"] not in ("constant", "tolerance"):
+        raise ValueError(f"algo.action_noise_schedule must be constant or tolerance, got "
+                         f"{algo['action_noise_schedule']!r}")
+    curriculum = CurriculumCallback(
+        noise_std=(np.asarray(algo["action_noise_std"])
+                   if algo["action_noise_schedule"] == "tolerance" else None),
+        noise_min_scale=float(algo["action_noise_min_scale"]))
+    return CallbackList([curriculum, evaluation, CheckpointCallback()])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,6 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         model = HerDDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
         model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
+        # The exploration noise of the run's config (a schedule may rescale it later).
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        model.action_noise = NormalActionNoise(np.zeros(6),
+                                               np.asarray(config.algo["action_noise_std"]))
         done_steps = int(resume_meta["steps"])
         wall_before = float(resume_meta["wall_s"])
         print(f"resuming {out} at step {done_steps} ({wall_before:.0f} s so far)")

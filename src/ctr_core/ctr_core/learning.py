@@ -157,11 +157,22 @@ class CurriculumCallback(BaseCallback):
     (and so after a resume) and every ``sync_every`` steps.
 
     Between syncs each env advances by its ``curriculum_step_scale`` (the number of envs).
+
+    :param sync_every: steps between syncs
+    :param noise_std: if given, the base std of the model's Gaussian action noise, scaled at
+        each sync by the tolerance in force over the initial tolerance (exploration shrinks
+        with the goal it has to hit), never below ``noise_min_scale``
+    :param noise_min_scale: floor of that scale
     """
 
-    def __init__(self, sync_every: int = 1000, verbose: int = 0) -> None:
+    def __init__(self, sync_every: int = 1000, noise_std: np.ndarray | None = None,
+                 noise_min_scale: float = 1.0, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.sync_every = int(sync_every)
+        self.noise_std = None if noise_std is None else np.asarray(noise_std, dtype=float)
+        if not 0.0 < noise_min_scale <= 1.0:
+            raise ValueError(f"noise_min_scale must be in (0, 1], got {noise_min_scale}")
+        self.noise_min_scale = float(noise_min_scale)
         self._last_sync = -1
 
     def _sync(self) -> None:
@@ -169,6 +180,11 @@ class CurriculumCallback(BaseCallback):
         self._last_sync = self.num_timesteps
         tolerance = self.training_env.get_attr("goal_tolerance", indices=[0])[0]
         self.logger.record("curriculum/goal_tolerance_mm", tolerance * 1e3)
+        if self.noise_std is not None:
+            schedule = self.training_env.get_attr("tolerance_schedule", indices=[0])[0]
+            scale = max(self.noise_min_scale, tolerance / schedule.initial)
+            self.model.action_noise._sigma = self.noise_std * scale
+            self.logger.record("curriculum/action_noise_scale", scale)
 
     def _on_training_start(self) -> None:
         self._sync()
