@@ -199,6 +199,9 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
     config = load_config(config_path)
     env = training_envs(config.env_kwargs(), 2, 0, 40)
     model = train.build_model(config, env, tmp_path)
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(None, []))
     base = np.asarray(config.algo["action_noise_std"])
     callback = CurriculumCallback(noise_std=base, noise_min_scale=0.1)
     callback.init_callback(model)

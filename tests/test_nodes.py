@@ -1,5 +1,6 @@
-"""The ROS nodes as separate processes: sim node state and commands, trajectory goals, startup
-errors. Each test waits for log lines or messages, never on sleeps alone."""
+"""The ROS nodes as separate processes: sim node state and commands, trajectory goals (startup
+errors: tests/reliability/test_startup_errors.py). Each test waits for log lines or messages,
+never on sleeps alone."""
 
 from __future__ import annotations
 
@@ -183,32 +184,3 @@ def test_trajectory_goals_lie_on_the_path(path: str) -> None:
         steps = np.diff(indices) % 8
         assert np.all(steps <= 1) and np.any(steps == 1)
         node.stop()
-
-
-BAD_STARTS = [
-    ("ctr_sim_node", ["-p", "rate_hz:=-5.0"], "rate_hz must be > 0"),
-    ("ctr_sim_node", ["-p", "initial_joints:=[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]"],
-     "initial_joints"),
-    ("ctr_sim_node", ["-p", "robot_file:={bad_yaml}"], "outer_diameter"),
-    ("ctr_trajectory_node", ["-p", "path:=spiral"], "path must be one of"),
-    ("ctr_trajectory_node", ["-p", "path:=waypoints", "-p", "waypoints_file:=/nonexistent.csv"],
-     "cannot read waypoints"),
-    ("ctr_policy_node", ["-p", "controller:=mpc"], "controller must be one of"),
-    ("ctr_policy_node", ["-p", "policy:=/nonexistent/policy"], "no such directory"),
-]
-
-
-@pytest.mark.parametrize("name, arguments, message", BAD_STARTS)
-def test_bad_startup_exits_with_one_clear_line(name: str, arguments: list[str], message: str,
-                                               tmp_path) -> None:
-    table1 = (ctr_core.description.Path(ctr_core.__file__).parent / "robots" / "table1.yaml")
-    bad_yaml = tmp_path / "bad.yaml"
-    bad_yaml.write_text(table1.read_text().replace("outer_diameter: ", "outer_diameter: -", 1))
-    arguments = [argument.format(bad_yaml=bad_yaml) for argument in arguments]
-    with NodeProcess([executable(name), "--ros-args", *arguments]) as node:
-        code = node.process.wait(timeout=60)
-        node.stop()
-        assert code == 2, node.output
-        lines = [line for line in node.lines if line.strip()]
-        assert len(lines) == 1 and lines[0].startswith(f"{name}: error:"), node.output
-        assert message in lines[0], node.output

@@ -16,6 +16,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,30 +52,28 @@ def load_model(model_path: Path, config):
     return HerDDPG.load(model_path, env=env, device="cpu", custom_objects={"buffer_size": 1000})
 
 
-def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
-    """Export ``model_path`` into the folder ``out``; returns the metadata path."""
-    import torch
-    from safetensors.numpy import save_file
+def policy_metadata(*, representation: str, scaling: dict[str, float],
+                    max_extension_step: float, max_rotation_step: float, substeps: int,
+                    widths: list[int], goal_tolerance: float, robot,
+                    trained_noise=None, source: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ``policy.json`` content of an exported actor.
 
-    from ctr_core import load_robot
+    :param representation: joint representation of the observation (``egocentric`` ...)
+    :param scaling: input scaling (``extension``, ``error``, ``tolerance``; m per unit)
+    :param max_extension_step: translation per substep at action +1 (m)
+    :param max_rotation_step: rotation per substep at action +1 (rad)
+    :param substeps: increments the env applied per step
+    :param widths: layer widths, input first (the input is the eq. 5 state)
+    :param goal_tolerance: the tolerance the policy was trained to (m)
+    :param robot: the :class:`ctr_core.robot.Robot` the policy was trained on
+    :param trained_noise: the env's noise option during training
+    :param source: where the policy came from (model, config, steps, commit)
+    :return: the metadata mapping
+    """
     from ctr_core.observation import POLICY_INPUT_SIZE
-    from ctr_core.runtime import FORMAT, FORMAT_VERSION, METADATA_FILE, WEIGHTS_FILE
+    from ctr_core.runtime import FORMAT, FORMAT_VERSION
 
-    config = load_config(config_path or find_config(model_path))
-    model = load_model(model_path, config)
-    actor = model.policy.actor
-    extractor = actor.features_extractor
-    linears = [layer for layer in actor.mu if isinstance(layer, torch.nn.Linear)]
-    others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, torch.nn.Linear)}
-    if others != {"ReLU", "Tanh"}:
-        raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
-    tensors = {}
-    for index, layer in enumerate(linears):
-        tensors[f"mu.{index}.weight"] = layer.weight.detach().cpu().numpy().astype(np.float32)
-        tensors[f"mu.{index}.bias"] = layer.bias.detach().cpu().numpy().astype(np.float32)
-    robot = load_robot(config.env.get("robot_file"))
-    env = config.env
-    metadata = {
+    return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "algorithm": "DDPG + HER (stable-baselines3)",
@@ -87,37 +86,90 @@ def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path
             "note": "eq. 5; joints in the given representation; built by "
                     "ctr_core.observation.policy_input from the goal-env dict",
         },
-        "representation": env["representation"],
-        "scaling": {"extension": 1.0 / float(extractor.feature_scale[2]),
-                    "error": extractor.error_scale, "tolerance": extractor.tolerance_scale},
+        "representation": representation,
+        "scaling": dict(scaling),
         "action": {
             "order": ["delta beta_1", "delta beta_2", "delta beta_3", "delta alpha_1",
                       "delta alpha_2", "delta alpha_3"],
             "low": -1.0,
             "high": 1.0,
-            "scale": [env["max_extension_step"]] * 3 + [env["max_rotation_step"]] * 3,
+            "scale": [max_extension_step] * 3 + [max_rotation_step] * 3,
             "units": "m, rad per substep at action +1",
-            "substeps": int(env.get("substeps", 1)),
+            "substeps": int(substeps),
         },
-        "network": {"n_layers": len(linears), "activation": "relu",
-                    "output_activation": "tanh",
-                    "widths": [POLICY_INPUT_SIZE] + [layer.out_features for layer in linears]},
-        "goal_tolerance": env["final_tolerance"],
-        "trained_noise": env.get("noise"),
+        "network": {"n_layers": len(widths) - 1, "activation": "relu",
+                    "output_activation": "tanh", "widths": list(widths)},
+        "goal_tolerance": goal_tolerance,
+        "trained_noise": trained_noise,
         "robot": {"name": robot.description.name, "digest": robot.description.digest()},
-        "source": {
+        "source": source,
+    }
+
+
+def write_policy(out: Path, weights: list[tuple[np.ndarray, np.ndarray]],
+                 metadata: dict[str, Any]) -> Path:
+    """Write an exported policy folder: ``actor.safetensors`` (``mu.{k}.weight``/``bias``,
+    float32, input layer first) and ``policy.json``.
+
+    :param out: the policy folder (created)
+    :param weights: [(W, b), ...] of the actor MLP, input layer first
+    :param metadata: the ``policy.json`` content (see :func:`policy_metadata`)
+    :return: the metadata path
+    """
+    from safetensors.numpy import save_file
+
+    from ctr_core.runtime import METADATA_FILE, WEIGHTS_FILE
+
+    tensors = {}
+    for index, (weight, bias) in enumerate(weights):
+        tensors[f"mu.{index}.weight"] = np.ascontiguousarray(weight, dtype=np.float32)
+        tensors[f"mu.{index}.bias"] = np.ascontiguousarray(bias, dtype=np.float32)
+    out.mkdir(parents=True, exist_ok=True)
+    save_file(tensors, str(out / WEIGHTS_FILE))
+    path = out / METADATA_FILE
+    path.write_text(json.dumps(metadata, indent=2) + "\n")
+    return path
+
+
+def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
+    """Export ``model_path`` into the folder ``out``; returns the metadata path."""
+    import torch
+
+    from ctr_core import load_robot
+    from ctr_core.observation import POLICY_INPUT_SIZE
+
+    config = load_config(config_path or find_config(model_path))
+    model = load_model(model_path, config)
+    actor = model.policy.actor
+    extractor = actor.features_extractor
+    linears = [layer for layer in actor.mu if isinstance(layer, torch.nn.Linear)]
+    others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, torch.nn.Linear)}
+    if others != {"ReLU", "Tanh"}:
+        raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
+    weights = [(layer.weight.detach().cpu().numpy(), layer.bias.detach().cpu().numpy())
+               for layer in linears]
+    robot = load_robot(config.env.get("robot_file"))
+    env = config.env
+    metadata = policy_metadata(
+        representation=env["representation"],
+        scaling={"extension": 1.0 / float(extractor.feature_scale[2]),
+                 "error": extractor.error_scale, "tolerance": extractor.tolerance_scale},
+        max_extension_step=env["max_extension_step"],
+        max_rotation_step=env["max_rotation_step"],
+        substeps=int(env.get("substeps", 1)),
+        widths=[POLICY_INPUT_SIZE] + [layer.out_features for layer in linears],
+        goal_tolerance=env["final_tolerance"],
+        robot=robot,
+        trained_noise=env.get("noise"),
+        source={
             "model": str(model_path),
             "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
             "config": config.to_dict(),
             "steps": int(model.num_timesteps),
             "git_commit": git_commit(),
         },
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    save_file(tensors, str(out / WEIGHTS_FILE))
-    path = out / METADATA_FILE
-    path.write_text(json.dumps(metadata, indent=2) + "\n")
-    return path
+    )
+    return write_policy(out, weights, metadata)
 
 
 def main(argv: list[str] | None = None) -> int:

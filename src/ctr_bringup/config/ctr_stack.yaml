@@ -38,6 +38,7 @@ ctr_policy_node:
   ros__parameters:
     controller: policy             # policy | jacobian
     policy: ""                     # empty: training/policies/ego_decay_robust
+    representation: ""             # policy only: required representation; empty: the policy's
     goal_tolerance: 0.001
     rate_hz: 100.0
     robot_file: ""

@@ -208,7 +208,7 @@ def load_description(path: str | Path | None = None) -> RobotDescription:
         source = str(path)
         try:
             text = Path(path).read_text()
-        except OSError as error:
+        except (OSError, UnicodeDecodeError) as error:  # unreadable, or not text
             raise RobotDescriptionError(f"{source}: cannot read robot file: {error}") from None
     try:
         data = yaml.safe_load(text)

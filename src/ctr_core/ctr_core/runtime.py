@@ -82,7 +82,7 @@ class PolicyRuntime:
         except OSError as error:
             raise PolicyLoadError(f"policy '{folder}': cannot read {METADATA_FILE}: {error}") \
                 from None
-        except json.JSONDecodeError as error:
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:  # not text, or not JSON
             raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not JSON: {error}") \
                 from None
         if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:

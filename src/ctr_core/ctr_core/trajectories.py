@@ -76,16 +76,31 @@ def line(start=DEFAULT_LINE_START, end=DEFAULT_LINE_END,
     return start + fractions * (end - start)
 
 
+# A cell starting with one of these that is not a number would be a formula in a spreadsheet
+# (CSV injection): rejected, also in the header row, rather than skipped.
+FORMULA_PREFIXES = ("=", "+", "-", "@")
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
 def load_waypoints(path: str | Path) -> np.ndarray:
     """Waypoints from a CSV file of ``x,y,z`` rows in metres (an optional header row).
 
-    :raises ValueError: unreadable file, a row that is not three finite numbers, or < 1 row
+    :raises ValueError: unreadable file, a row that is not three finite numbers, a cell that
+        looks like a spreadsheet formula (``=...``, ``@...``, a non-number after ``+``/``-``),
+        or < 1 row
     """
     path = Path(path)
     try:
         with path.open(newline="") as handle:
             rows = list(csv.reader(handle))
-    except OSError as error:
+    except (OSError, UnicodeDecodeError) as error:  # unreadable, or not text
         raise ValueError(f"{path}: cannot read waypoints: {error}") from None
     points = []
     for number, row in enumerate(rows, start=1):
@@ -95,6 +110,11 @@ def load_waypoints(path: str | Path) -> np.ndarray:
         try:
             values = [float(cell) for cell in cells]
         except ValueError:
+            formula = next((cell for cell in cells if cell[:1] in FORMULA_PREFIXES
+                            and not _is_number(cell)), None)
+            if formula is not None:
+                raise ValueError(f"{path}:{number}: cell {formula!r} looks like a spreadsheet "
+                                 "formula; waypoints must be plain numbers") from None
             if number == 1 and not points:
                 continue  # header
             raise ValueError(f"{path}:{number}: expected x,y,z numbers, got {row!r}") from None

@@ -13,6 +13,11 @@ Goals (``/ctr/goal``) are rejected with a warning, and counted in ``/ctr/status`
 finite, in a frame other than ``frame_id`` (an empty frame is taken as ``frame_id``), or out of
 reach: farther from the base than the innermost tube is long, or behind the base (z < 0).
 The controller then keeps the last accepted goal. The latest accepted goal wins.
+
+With ``controller:=policy`` the exported policy must have been made for this robot (its
+description digest) and, when the ``representation`` parameter is set (``proprioceptive`` or
+``egocentric``; empty accepts the policy's own), for that joint representation; otherwise
+the node exits at startup with one error line.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from sensor_msgs.msg import JointState
 
 from ctr_core import RobotDescriptionError, load_robot
 from ctr_core.baseline import CONTROLLERS, JacobianController
-from ctr_core.joints import joints_from_named
+from ctr_core.joints import Representation, joints_from_named
 from ctr_core.observation import make_observation
 from ctr_core.parameters import ParameterError, choice, integer, real
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime, default_policy_path
@@ -53,6 +58,8 @@ class PolicyNode(Node):
         declarations = (
             ("controller", "policy", "policy (a trained actor) | jacobian (model-based DLS)"),
             ("policy", "", "exported policy directory; empty: the shipped robust ego-decay one"),
+            ("representation", "", "policy: joint representation the policy must use "
+             "(proprioceptive | egocentric); empty: accept the policy's"),
             ("goal_tolerance", 1e-3, "goal tolerance (m): success threshold and policy input"),
             ("rate_hz", 100.0, "control rate (Hz)"),
             ("robot_file", "", "robot description YAML; empty: the paper's Table I robot"),
@@ -72,6 +79,9 @@ class PolicyNode(Node):
         self.goal_tolerance = real("goal_tolerance", value["goal_tolerance"], 0.0, strict=True)
         rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
         self.frame_id = str(value["frame_id"]) or "ctr_base"
+        representation = str(value["representation"]) or None
+        if representation is not None:
+            choice("representation", representation, [kind.value for kind in Representation])
         try:
             robot = load_robot(str(value["robot_file"]) or None)
         except (RobotDescriptionError, OSError) as error:
@@ -82,7 +92,8 @@ class PolicyNode(Node):
         if self.controller == "policy":
             path = str(value["policy"]) or str(default_policy_path())
             try:
-                self.runtime = PolicyRuntime.load(path, robot_digest=robot.description.digest())
+                self.runtime = PolicyRuntime.load(path, robot_digest=robot.description.digest(),
+                                                  representation=representation)
             except PolicyLoadError as error:
                 raise ParameterError(str(error)) from None
             self.name = f"policy:{self.runtime.metadata.get('name', path)}"
