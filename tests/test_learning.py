@@ -206,9 +206,11 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
     callback = CurriculumCallback(noise_std=base, noise_min_scale=0.1)
     callback.init_callback(model)
     schedule = GoalTolerance("linear", 0.020, 0.001, 2000)
-    for step, scale in ((0, 1.0), (1000, schedule(1000) / 0.020), (5000, 0.1)):
+    callback.on_training_start(locals(), globals())
+    np.testing.assert_allclose(model.action_noise._sigma, base)
+    for step, scale in ((1000, schedule(1000) / 0.020), (5000, 0.1)):
         model.num_timesteps = step
-        callback._sync()
+        callback.on_step()  # takes the model's step count, syncs when 1000 steps have passed
         np.testing.assert_allclose(model.action_noise._sigma, base * scale)
     with pytest.raises(ValueError):
         CurriculumCallback(noise_std=base, noise_min_scale=0.0)
