@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 
 from ctr_core import RobotDescriptionError, load_robot
 from ctr_core.baseline import CONTROLLERS, JacobianController
+from ctr_core.interrupts import interrupted
 from ctr_core.joints import Representation, joints_from_named
 from ctr_core.observation import make_observation
 from ctr_core.parameters import ParameterError, choice, integer, real
@@ -276,6 +277,9 @@ def main(args: list[str] | None = None) -> None:
         sys.exit(2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # Ctrl-C, also while starting up
+    except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
+        if not interrupted(error):
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ctr_core import InvalidJointsError, RobotDescriptionError, load_robot
+from ctr_core.interrupts import interrupted
 from ctr_core.joints import JOINT_NAMES
 from ctr_core.parameters import ParameterError, integer, real, vector
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
@@ -269,6 +270,9 @@ def main(args: list[str] | None = None) -> None:
         sys.exit(2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # Ctrl-C, also while starting up
+    except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
+        if not interrupted(error):
+            raise
     finally:
         if node is not None:
             node.destroy_node()

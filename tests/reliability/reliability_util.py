@@ -1,0 +1,109 @@
+"""Shared pieces of the reliability tests: random-weight policies written by the exporter's
+own writer, message helpers, process memory."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, PoseStamped
+
+import ctr_core
+from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
+from ctr_interfaces.msg import JointDelta
+
+NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
+              "-p", "tracking_noise_std:=0.0"]
+
+
+def write_random_policy(folder: Path, *, representation: str = "egocentric",
+                        robot: ctr_core.Robot | None = None, seed: int = 0,
+                        hidden: tuple[int, ...] = (16, 16)) -> Path:
+    """An exported policy folder with random weights, written by ``training/export.py``'s
+    :func:`write_policy` with :func:`policy_metadata` (the format a trained one has).
+
+    :param folder: the policy folder to create
+    :param representation: joint representation recorded in ``policy.json``
+    :param robot: the robot it is "exported for" (default: Table I)
+    :param seed: seed of the weights
+    :param hidden: hidden layer widths
+    :return: ``folder``
+    """
+    from export import policy_metadata, write_policy
+
+    rng = np.random.default_rng(seed)
+    widths = [POLICY_INPUT_SIZE, *hidden, 6]
+    weights = [(rng.normal(0.0, 1.0 / math.sqrt(n_in), (n_out, n_in)),
+                rng.normal(0.0, 0.1, n_out)) for n_in, n_out in zip(widths, widths[1:])]
+    metadata = policy_metadata(
+        representation=representation, scaling=InputScaling().to_dict(),
+        max_extension_step=1e-3, max_rotation_step=math.radians(5.0), substeps=10,
+        widths=widths, goal_tolerance=1e-3, robot=robot or ctr_core.load_robot(),
+        source={"note": f"random weights (seed {seed}) for the reliability tests"})
+    write_policy(folder, weights, metadata)
+    return folder
+
+
+def position(message: PoseStamped) -> np.ndarray:
+    point = message.pose.position
+    return np.array([point.x, point.y, point.z])
+
+
+def goal_message(point, frame_id: str = "ctr_base") -> PointStamped:
+    message = PointStamped()
+    message.header.frame_id = frame_id
+    message.point.x, message.point.y, message.point.z = (float(v) for v in point)
+    return message
+
+
+def delta_message(delta) -> JointDelta:
+    message = JointDelta()
+    message.header.frame_id = "ctr_base"
+    message.delta_translation = [float(v) for v in delta[:3]]
+    message.delta_rotation = [float(v) for v in delta[3:]]
+    return message
+
+
+def counters(message) -> dict[str, int]:
+    """The counters of a sim node ``/diagnostics`` message by key."""
+    return {item.key: int(item.value) for item in message.status[0].values}
+
+
+def rss_kib(pid: int) -> int:
+    """Resident set size of a process (VmRSS of /proc/<pid>/status, KiB)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise RuntimeError(f"no VmRSS in /proc/{pid}/status")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def reachable_goal(seed: int) -> np.ndarray:
+    """The tip of random valid joints with z > 0.1 m: a goal the Table I robot reaches (from
+    full extension the jacobian controller needs some 20-60 steps for the seeds used here;
+    goals a few mm from the home tip, near the singular full extension, take far longer)."""
+    robot = ctr_core.load_robot()
+    rng = np.random.default_rng(seed)
+    while True:
+        result = robot.forward(robot.sample_joints(rng))
+        if result.converged and result.position[2] > 0.1:
+            return result.position
+
+
+def wait_for_publisher(probe, topic: str, timeout: float = 30.0) -> None:
+    """Wait until the probe's subscription to ``topic`` has a matched publisher, so that no
+    message sent from then on can be missed."""
+    subscription = next(s for s in probe.node.subscriptions if s.topic_name == topic)
+    deadline = time.monotonic() + timeout
+    while subscription.get_publisher_count() < 1:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no publisher matched {topic} within {timeout} s")
+        time.sleep(0.02)
