@@ -98,14 +98,10 @@ class Counters:
 
 
 def reachable_goal(seed: int = 10) -> np.ndarray:
+    """The tip of random valid joints with z > 0.1 m (``Robot.sample_tip``)."""
     import ctr_core
 
-    robot = ctr_core.load_robot()
-    rng = np.random.default_rng(seed)
-    while True:
-        result = robot.forward(robot.sample_joints(rng))
-        if result.converged and result.position[2] > 0.1:
-            return result.position
+    return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
 
 
 def flood(seconds: float) -> int:

@@ -27,12 +27,7 @@ NOISE_FREE = ["sim.rotation_noise_std:=0.0", "sim.extension_noise_std:=0.0",
 
 
 def _reachable_goal(seed: int) -> np.ndarray:
-    robot = ctr_core.load_robot()
-    rng = np.random.default_rng(seed)
-    while True:
-        result = robot.forward(robot.sample_joints(rng))
-        if result.converged and result.position[2] > 0.1:
-            return result.position
+    return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
 
 
 def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,

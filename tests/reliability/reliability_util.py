@@ -90,12 +90,7 @@ def reachable_goal(seed: int) -> np.ndarray:
     """The tip of random valid joints with z > 0.1 m: a goal the Table I robot reaches (from
     full extension the jacobian controller needs some 20-60 steps for the seeds used here;
     goals a few mm from the home tip, near the singular full extension, take far longer)."""
-    robot = ctr_core.load_robot()
-    rng = np.random.default_rng(seed)
-    while True:
-        result = robot.forward(robot.sample_joints(rng))
-        if result.converged and result.position[2] > 0.1:
-            return result.position
+    return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
 
 
 def wait_for_publisher(probe, topic: str, timeout: float = 30.0) -> None:

@@ -178,13 +178,9 @@ class CTRReachEnv(gym.Env):
         return self._sim.state
 
     def _sample_goal(self) -> None:
-        while True:
-            joints = self.robot.sample_joints(self.np_random)
-            result = self.robot.forward(joints)
-            if result.converged:
-                self.goal_joints = joints
-                self.goal = result.position.copy()
-                return
+        result = self.robot.sample_tip(self.np_random)
+        self.goal_joints = result.joints.copy()
+        self.goal = result.position.copy()
 
     def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
         self._require_state()

@@ -210,6 +210,14 @@ class Robot:
         alpha = rng.uniform(-math.pi, math.pi, size=3)
         return np.array([beta_1, beta_2, beta_3, *alpha])
 
+    def sample_tip(self, rng: np.random.Generator, min_z: float = -math.inf) -> ForwardResult:
+        """The minimum-energy equilibrium of uniformly sampled valid joints: a goal the robot
+        can reach (resampled until it converges and its tip has z > ``min_z``, m)."""
+        while True:
+            result = self.forward(self.sample_joints(rng))
+            if result.converged and result.position[2] > min_z:
+                return result
+
     def _checked(self, q: np.ndarray | list[float]) -> np.ndarray:
         joints = self._as_joints(q)
         if not self.is_valid(joints):
