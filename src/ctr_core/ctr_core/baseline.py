@@ -58,7 +58,10 @@ class JacobianController:
 
         :raises RuntimeError: the model has no equilibrium at ``joints``
         """
-        joints = self.robot.clip(joints)
+        return self._jacobian_at(self.robot.clip(joints))
+
+    def _jacobian_at(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`jacobian` at joints that are valid already."""
         state = self.robot.forward(joints, self._base_torsion)
         if not state.converged:
             state = self.robot.forward(joints)
@@ -94,16 +97,16 @@ class JacobianController:
         :param goal: goal position (m)
         :raises RuntimeError: the model has no equilibrium at the measured joints
         """
-        _, jacobian = self.jacobian(np.asarray(joints, dtype=float))
+        current = self.robot.clip(np.asarray(joints, dtype=float))
+        _, jacobian = self._jacobian_at(current)
+        bound = self.limits.delta_bound
         error = self.gain * (np.asarray(goal, dtype=float) - np.asarray(tip, dtype=float))
         gram = jacobian @ jacobian.T + self.damping ** 2 * np.eye(3)
         normalised = jacobian.T @ np.linalg.solve(gram, error)
         largest = float(np.max(np.abs(normalised)))
         if largest > 1.0:
             normalised /= largest
-        delta = normalised * self.limits.delta_bound
+        delta = normalised * bound
         # Command only what keeps the joints valid (the robot would project it anyway).
-        current = self.robot.clip(np.asarray(joints, dtype=float))
         delta[:3] = self.robot.clip(current + delta)[:3] - current[:3]
-        bound = self.limits.delta_bound
         return np.clip(delta, -bound, bound)

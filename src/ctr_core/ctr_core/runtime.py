@@ -138,13 +138,14 @@ class PolicyRuntime:
     def env_kwargs(self) -> dict[str, Any]:
         """CTRReach-v0 keyword arguments that match what the policy was trained for: its
         representation, action scaling and substeps, at its final tolerance (no curriculum)."""
+        limits = self.limits
         return {
             "representation": self.representation,
             "curriculum": "constant",
             "final_tolerance": self.goal_tolerance,
-            "max_extension_step": float(self.action_scale[0]),
-            "max_rotation_step": float(self.action_scale[3]),
-            "substeps": self.substeps,
+            "max_extension_step": limits.max_extension_step,
+            "max_rotation_step": limits.max_rotation_step,
+            "substeps": limits.substeps,
         }
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
