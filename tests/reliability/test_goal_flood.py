@@ -52,7 +52,10 @@ def test_goal_flood_keeps_rate_memory_and_latest_goal() -> None:
         time.sleep(BASELINE_S)  # the loop's own rate, measured from the receive times below
         flood_cpu = cpu_seconds(policy.process.pid)
 
-        # Goals on a 5 mm circle around a reachable point, each one new, on a 1 ms schedule.
+        # Goals on a 5 mm circle around a reachable point, on a 1 ms schedule, each one new:
+        # one turn over the whole flood, so no goal repeats (a repeat would let a status that
+        # lags a turn behind pass for the last goal).
+        goals_in_flood = int(GOAL_RATE_HZ * FLOOD_S) + 1
         rss: dict[int, int] = {}
         sent = 0
         started = time.monotonic()
@@ -60,7 +63,7 @@ def test_goal_flood_keeps_rate_memory_and_latest_goal() -> None:
             second = int(elapsed)
             if second not in rss:
                 rss[second] = rss_kib(policy.process.pid)
-            angle = 2.0 * math.pi * sent / 997.0
+            angle = 2.0 * math.pi * sent / goals_in_flood
             last = centre + 5e-3 * np.array([math.cos(angle), math.sin(angle), 0.0])
             publisher.publish(goal_message(last))
             sent += 1
@@ -78,9 +81,11 @@ def test_goal_flood_keeps_rate_memory_and_latest_goal() -> None:
                 [float(v) for v in last]
 
         probe.wait_for_messages("/ctr/status", timeout=30, condition=latest)
-        since = len(probe.messages["/ctr/status"])
-        after = probe.wait_for_messages("/ctr/status", since + 10, timeout=30)[since:]
-        assert all(latest(status) for status in after)
+        statuses = probe.messages["/ctr/status"]
+        first = next(index for index, status in enumerate(list(statuses)) if latest(status))
+        after = probe.wait_for_messages("/ctr/status", first + 11, timeout=30)[first:]
+        assert all(latest(status) for status in after), \
+            [[status.goal.x, status.goal.y, status.goal.z] for status in after]
         assert policy.process.poll() is None and sim.process.poll() is None
         messages, times = probe.snapshot()
         assert policy.stop() == 0, policy.output
