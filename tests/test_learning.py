@@ -215,3 +215,75 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
     with pytest.raises(ValueError):
         CurriculumCallback(noise_std=base, noise_min_scale=0.0)
     env.close()
+
+
+def test_overlapped_training_runs_every_gradient_step_while_the_envs_step(
+        tmp_path: Path) -> None:
+    from stable_baselines3.common.logger import configure
+
+    from ctr_core.learning import OverlappedVecEnv
+
+    config_path = tmp_path / "overlap.yaml"
+    config_path.write_text(yaml.safe_dump(dict(SMOKE_CONFIG, algo=dict(
+        SMOKE_CONFIG["algo"], subprocess_envs=True))))
+    config = load_config(config_path)
+    counts = {}
+    for subprocess in (False, True):
+        env = training_envs(config.env_kwargs(), 2, 0, 40, subprocess=subprocess)
+        assert isinstance(env, OverlappedVecEnv) == subprocess
+        model = train.build_model(config, env, tmp_path)
+        model.set_logger(configure(None, []))
+        while_waiting = []
+        run = model._gradient_steps_now
+
+        def recorded(gradient_steps: int, batch_size: int, run=run, env=env) -> None:
+            while_waiting.append((gradient_steps, getattr(env.unwrapped, "waiting", False)))
+            run(gradient_steps, batch_size)
+
+        model._gradient_steps_now = recorded
+        model.learn(total_timesteps=300)
+        counts[subprocess] = model._n_updates
+        if subprocess:
+            # Every update but the one left at the end ran while the workers were stepping.
+            assert all(waiting for _, waiting in while_waiting[:-1]) and not while_waiting[-1][1]
+            assert env.while_stepping is None  # unhooked after learn
+        else:
+            assert not any(waiting for _, waiting in while_waiting)
+        env.close()
+    # learning_starts 100, one update per vec step of 2 envs after that: (300 - 100) / 2.
+    assert counts == {False: 100, True: 100}
+
+
+def test_background_evaluation_writes_the_in_line_rows_in_step_order(tmp_path: Path) -> None:
+    from stable_baselines3.common.logger import configure
+
+    from ctr_core.learning import ReachEvalCallback
+
+    config_path = tmp_path / "eval.yaml"
+    config_path.write_text(yaml.safe_dump(SMOKE_CONFIG))
+    config = load_config(config_path)
+    env = training_envs(config.env_kwargs(), 2, 0, 40)
+    model = train.build_model(config, env, tmp_path)
+    model.set_logger(configure(None, []))
+    callbacks = {background: ReachEvalCallback(config.eval_env_kwargs(), 40, 1000, 3,
+                                               tmp_path / f"eval-{background}.csv",
+                                               background=background)
+                 for background in (False, True)}
+    for callback in callbacks.values():
+        callback.init_callback(model)
+        callback.on_training_start(locals(), globals())
+    for step in (1000, 2000):
+        model.num_timesteps = step
+        with th.no_grad():  # a different actor at each evaluation
+            for parameter in model.policy.actor.parameters():
+                parameter.add_(0.05)
+        for callback in callbacks.values():
+            callback.on_step()
+    assert callbacks[True]._pending  # still running in the worker
+    for callback in callbacks.values():
+        callback.on_training_end()
+    rows = {background: (tmp_path / f"eval-{background}.csv").read_text().splitlines()
+            for background in callbacks}
+    assert len(rows[False]) == 3 and rows[True] == rows[False]
+    assert [row.split(",")[0] for row in rows[True][1:]] == ["1000", "2000"]
+    env.close()

@@ -36,6 +36,8 @@ DEFAULT_ALGO: dict[str, Any] = {
     "clip_target": True,
     "her_n_sampled_goal": 4,
     "her_goal_selection_strategy": "future",
+    # One process per env; the gradient steps run while the envs step (both cores busy).
+    "subprocess_envs": False,
 }
 DEFAULT_ENV: dict[str, Any] = {
     "representation": "egocentric",
@@ -150,6 +152,8 @@ def load_config(path: str | Path) -> TrainingConfig:
     for key in ("total_steps", "max_episode_steps", "checkpoint_every"):
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
+    if not isinstance(config.algo["subprocess_envs"], bool):
+        raise ConfigError(f"{path}: algo: subprocess_envs must be true or false")
     if len(config.algo["action_noise_std"]) != 6:
         raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
     return config

@@ -133,31 +133,22 @@ def write_policy(out: Path, weights: list[tuple[np.ndarray, np.ndarray]],
 
 def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
     """Export ``model_path`` into the folder ``out``; returns the metadata path."""
-    import torch
-
     from ctr_core import load_robot
+    from ctr_core.learning import actor_layers
     from ctr_core.observation import POLICY_INPUT_SIZE
 
     config = load_config(config_path or find_config(model_path))
     model = load_model(model_path, config)
-    actor = model.policy.actor
-    extractor = actor.features_extractor
-    linears = [layer for layer in actor.mu if isinstance(layer, torch.nn.Linear)]
-    others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, torch.nn.Linear)}
-    if others != {"ReLU", "Tanh"}:
-        raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
-    weights = [(layer.weight.detach().cpu().numpy(), layer.bias.detach().cpu().numpy())
-               for layer in linears]
+    weights, scaling = actor_layers(model)
     robot = load_robot(config.env.get("robot_file"))
     env = config.env
     metadata = policy_metadata(
         representation=env["representation"],
-        scaling={"extension": 1.0 / float(extractor.feature_scale[2]),
-                 "error": extractor.error_scale, "tolerance": extractor.tolerance_scale},
+        scaling=scaling.to_dict(),
         max_extension_step=env["max_extension_step"],
         max_rotation_step=env["max_rotation_step"],
         substeps=int(env.get("substeps", 1)),
-        widths=[POLICY_INPUT_SIZE] + [layer.out_features for layer in linears],
+        widths=[POLICY_INPUT_SIZE] + [weight.shape[0] for weight, _ in weights],
         goal_tolerance=env["final_tolerance"],
         robot=robot,
         trained_noise=env.get("noise"),

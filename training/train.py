@@ -95,16 +95,14 @@ class Checkpointer:
 
 def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer,
                    run_meta: dict[str, Any], started: float):
-    import gymnasium as gym
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from ctr_core.learning import CurriculumCallback, ReachEvalCallback
 
-    eval_env = gym.make("CTRReach-v0", max_episode_steps=config.max_episode_steps,
-                        **config.eval_env_kwargs())
-    evaluation = ReachEvalCallback(eval_env, config.eval["every_steps"],
-                                   config.eval["episodes"], out / "eval.csv",
-                                   seed=config.eval["seed"], verbose=1)
+    evaluation = ReachEvalCallback(config.eval_env_kwargs(), config.max_episode_steps,
+                                   config.eval["every_steps"], config.eval["episodes"],
+                                   out / "eval.csv", seed=config.eval["seed"],
+                                   background=config.algo["subprocess_envs"], verbose=1)
 
     class CheckpointCallback(BaseCallback):
         def __init__(self) -> None:
@@ -177,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         config.save(out / "config.yaml")
 
     env = training_envs(config.env_kwargs(), config.algo["n_envs"], config.seed,
-                        config.max_episode_steps)
+                        config.max_episode_steps, subprocess=config.algo["subprocess_envs"])
     if resume_meta is None:
         model = build_model(config, env, out)
         done_steps = 0

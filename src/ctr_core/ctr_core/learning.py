@@ -8,14 +8,16 @@
 * :class:`CurriculumHerReplayBuffer` recomputes relabelled rewards with the tolerance stored in
   each transition's next observation (the one in force when it was collected);
 * :class:`CurriculumCallback` keeps every env's curriculum on the run's total step count;
-* :class:`ReachEvalCallback` evaluates the deterministic actor periodically (Figs. 4-5).
+* :class:`ReachEvalCallback` evaluates the deterministic actor periodically (Figs. 4-5);
+* :class:`OverlappedVecEnv` lets :class:`HerDDPG` run its gradient steps while subprocess envs
+  step, so that training uses both cores.
 """
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -27,15 +29,39 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from ctr_core.evaluation import run_episodes
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
 
 
+class OverlappedVecEnv(VecEnvWrapper):
+    """A vec env that runs ``while_stepping()`` in this process between sending the actions
+    and collecting the results, so work here overlaps the envs' own (in subprocesses).
+
+    :param venv: the envs, normally a ``SubprocVecEnv``
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.while_stepping: Callable[[], None] | None = None
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        if self.while_stepping is not None:
+            self.while_stepping()
+        return self.venv.step_wait()
+
+
 class HerDDPG(DDPG):
     """DDPG with the HER paper's regularisers.
+
+    Given an :class:`OverlappedVecEnv`, the gradient steps SB3 asks for after each env step are
+    run during the next env step instead (the same updates on the same data; the action of
+    that step comes from the actor one update earlier). ``learn`` runs any left at its end.
 
     :param action_l2: weight of the mean squared (normalised) action in the actor loss; keeps
         the actor out of tanh saturation, where DDPG otherwise settles on bang-bang actions
@@ -50,7 +76,35 @@ class HerDDPG(DDPG):
         self.clip_target = bool(clip_target)
         super().__init__(*args, **kwargs)
 
+    def learn(self, *args: Any, **kwargs: Any) -> "HerDDPG":
+        overlapped = self.env if isinstance(self.env, OverlappedVecEnv) else None
+        self._pending_gradient_steps = 0
+        if overlapped is not None:
+            overlapped.while_stepping = self._run_pending_gradient_steps
+        try:
+            super().learn(*args, **kwargs)
+        finally:
+            if overlapped is not None:
+                overlapped.while_stepping = None
+        self._run_pending_gradient_steps()
+        return self
+
+    def _run_pending_gradient_steps(self) -> None:
+        pending = getattr(self, "_pending_gradient_steps", 0)
+        if pending > 0:
+            self._pending_gradient_steps = 0
+            self._gradient_steps_now(pending, self.batch_size)
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        if isinstance(self.env, OverlappedVecEnv) and self.env.while_stepping is not None:
+            self._pending_gradient_steps += gradient_steps  # run while the envs next step
+        else:
+            self._gradient_steps_now(gradient_steps, batch_size)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_pending_gradient_steps"]
+
+    def _gradient_steps_now(self, gradient_steps: int, batch_size: int) -> None:
         # No set_training_mode(True): the MLPs have no dropout or batch norm, and walking the
         # module tree costs about a millisecond per call.
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
@@ -195,41 +249,118 @@ class CurriculumCallback(BaseCallback):
         return True
 
 
+def actor_layers(model: DDPG) -> tuple[list[tuple[np.ndarray, np.ndarray]], InputScaling]:
+    """The actor's linear layers [(W, b), ...] (input first) and its input scaling, as numpy
+    copies: what ``training/export.py`` writes and :func:`ctr_core.runtime.mlp_actions` runs.
+
+    :raises ValueError: the actor is not a ReLU MLP with a tanh output
+    """
+    actor = model.policy.actor
+    linears = [layer for layer in actor.mu if isinstance(layer, th.nn.Linear)]
+    others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, th.nn.Linear)}
+    if others != {"ReLU", "Tanh"}:
+        raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
+    extractor = actor.features_extractor
+    scaling = InputScaling(extension=1.0 / float(extractor.feature_scale[2]),
+                           error=extractor.error_scale, tolerance=extractor.tolerance_scale)
+    return ([(layer.weight.detach().cpu().numpy().copy(), layer.bias.detach().cpu().numpy().copy())
+             for layer in linears], scaling)
+
+
+_EVAL_ENVS: dict[str, gym.Env] = {}
+
+
+def evaluate_actor(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
+                   env_kwargs: dict[str, Any], max_episode_steps: int, episodes: int,
+                   seed: int) -> dict[str, float]:
+    """:func:`ctr_core.evaluation.run_episodes` of a numpy actor on a ``CTRReach-v0`` made
+    from ``env_kwargs`` (kept for the next call in this process: an evaluation worker)."""
+    import ctr_core  # noqa: F401  (registers the env id in a worker process)
+    from ctr_core.runtime import mlp_actions
+
+    key = repr((sorted(env_kwargs.items()), max_episode_steps))
+    if key not in _EVAL_ENVS:
+        _EVAL_ENVS[key] = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps,
+                                   **env_kwargs)
+    return run_episodes(_EVAL_ENVS[key],
+                        lambda observation: mlp_actions(layers, scaling, observation),
+                        episodes, seed)
+
+
 class ReachEvalCallback(BaseCallback):
     """Periodic evaluation of the deterministic actor: mean final error and success rate vs
     training step, logged to TensorBoard/CSV and appended to ``csv_path``.
 
-    :param eval_env: evaluation env (final tolerance, no curriculum)
+    The actor is evaluated as exported (numpy, :func:`ctr_core.runtime.mlp_actions`), on a
+    copy of its weights taken at the evaluation step. With ``background``, the episodes run in
+    a worker process while training goes on; rows are written in step order as they finish,
+    and all of them before training ends.
+
+    :param env_kwargs: ``CTRReach-v0`` options of the evaluation (final tolerance, no curriculum)
+    :param max_episode_steps: episode time limit
     :param every_steps: evaluate every this many total steps
     :param episodes: episodes per evaluation
     :param csv_path: where to append ``step, mean_error_mm, success_rate, ...``
     :param seed: seed of each evaluation's first reset (same goals every time)
+    :param background: evaluate in a worker process (the second core) instead of in line
     """
 
-    def __init__(self, eval_env: gym.Env, every_steps: int, episodes: int, csv_path: Path,
-                 seed: int = 12345, verbose: int = 0) -> None:
+    def __init__(self, env_kwargs: dict[str, Any], max_episode_steps: int, every_steps: int,
+                 episodes: int, csv_path: Path, seed: int = 12345, background: bool = False,
+                 verbose: int = 0) -> None:
         super().__init__(verbose)
-        self.eval_env = eval_env
+        self.env_kwargs = dict(env_kwargs)
+        self.max_episode_steps = int(max_episode_steps)
         self.every_steps = int(every_steps)
         self.episodes = int(episodes)
         self.csv_path = Path(csv_path)
         self.seed = seed
+        self.background = bool(background)
         self._next = 0
+        self._executor = None
+        self._pending: list[tuple[int, Any]] = []  # (step, future), oldest first
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
+        if self.background and self._executor is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._executor = ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context("forkserver"))
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every_steps
             self.evaluate()
+        while self._pending and self._pending[0][1].done():
+            step, future = self._pending.pop(0)
+            self._record(step, future.result())
         return True
 
-    def evaluate(self) -> dict[str, float]:
-        def act(observation: dict[str, np.ndarray]) -> np.ndarray:
-            return self.model.predict(observation, deterministic=True)[0]
+    def _on_training_end(self) -> None:
+        while self._pending:
+            step, future = self._pending.pop(0)
+            self._record(step, future.result())
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
 
-        summary = run_episodes(self.eval_env, act, self.episodes, self.seed)
+    def evaluate(self) -> dict[str, float] | None:
+        """Evaluate the actor as it is now; returns the summary, or None if it runs in the
+        background."""
+        layers, scaling = actor_layers(self.model)
+        arguments = (layers, scaling, self.env_kwargs, self.max_episode_steps, self.episodes,
+                     self.seed)
+        if self._executor is not None:
+            self._pending.append((self.num_timesteps,
+                                  self._executor.submit(evaluate_actor, *arguments)))
+            return None
+        summary = evaluate_actor(*arguments)
+        self._record(self.num_timesteps, summary)
+        return summary
+
+    def _record(self, step: int, summary: dict[str, float]) -> None:
         for key in ("mean_error_mm", "success_rate", "median_error_mm"):
             self.logger.record(f"eval/{key}", summary[key])
         new_file = not self.csv_path.exists()
@@ -237,17 +368,20 @@ class ReachEvalCallback(BaseCallback):
             writer = csv.writer(handle)
             if new_file:
                 writer.writerow(["step", *summary])
-            writer.writerow([self.num_timesteps, *summary.values()])
+            writer.writerow([step, *summary.values()])
         if self.verbose:
-            print(f"eval at {self.num_timesteps}: {summary['mean_error_mm']:.2f} mm, "
+            print(f"eval at {step}: {summary['mean_error_mm']:.2f} mm, "
                   f"success {summary['success_rate']:.2f}")
-        return summary
 
 
 def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
                   max_episode_steps: int, subprocess: bool = False) -> VecEnv:
     """Vectorised, monitored ``CTRReach-v0`` envs whose curricula advance by ``n_envs`` per
-    step (the total step count), seeded ``seed + rank`` at their first reset."""
+    step (the total step count), seeded ``seed + rank`` at their first reset.
+
+    :param subprocess: one process per env, wrapped in :class:`OverlappedVecEnv` (training
+        overlaps the env steps); otherwise all in this process (``DummyVecEnv``)
+    """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -259,7 +393,11 @@ def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
         env = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps, **kwargs)
         return Monitor(env, info_keywords=("is_success",))
 
-    vec_cls = SubprocVecEnv if subprocess else DummyVecEnv
-    vec_env = vec_cls([factory] * n_envs)
-    vec_env.seed(seed)
-    return vec_env
+    if not subprocess:
+        vec_env = DummyVecEnv([factory] * n_envs)
+        vec_env.seed(seed)
+        return vec_env
+    # forkserver: the workers start clean (no torch threads or state inherited by fork).
+    workers = SubprocVecEnv([factory] * n_envs, start_method="forkserver")
+    workers.seed(seed)
+    return OverlappedVecEnv(workers)

@@ -28,6 +28,23 @@ METADATA_FILE = "policy.json"
 DEFAULT_POLICY = "ego_decay_robust"
 
 
+def mlp_actions(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
+                observation: dict[str, np.ndarray]) -> np.ndarray:
+    """The DDPG actor in numpy: ReLU hidden layers, tanh output, on the scaled eq. 5 state.
+
+    :param layers: [(W, b), ...], input first
+    :param scaling: the input scaling the actor was trained with
+    :param observation: goal-env observation dict (leading batch axes allowed)
+    :return: normalised action(s) in [-1, 1]
+    """
+    hidden = policy_input(observation, scaling).astype(np.float64)
+    last = len(layers) - 1
+    for index, (weight, bias) in enumerate(layers):
+        hidden = hidden @ weight.T + bias
+        hidden = np.tanh(hidden) if index == last else np.maximum(hidden, 0.0)
+    return hidden
+
+
 def default_policy_path(name: str = DEFAULT_POLICY) -> Path:
     """A shipped policy: ``$CTR_POLICY_DIR/<name>`` when that variable is set, else
     ``training/policies/<name>`` of the repository this ``ctr_core`` is installed from."""
@@ -150,12 +167,7 @@ class PolicyRuntime:
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """Deterministic normalised action(s) in [-1, 1] (leading batch axes allowed)."""
-        hidden = policy_input(observation, self.scaling).astype(np.float64)
-        last = len(self.layers) - 1
-        for index, (weight, bias) in enumerate(self.layers):
-            hidden = hidden @ weight.T + bias
-            hidden = np.tanh(hidden) if index == last else np.maximum(hidden, 0.0)
-        return hidden
+        return mlp_actions(self.layers, self.scaling, observation)
 
     @property
     def limits(self) -> StepLimits:
