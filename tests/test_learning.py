@@ -214,6 +214,19 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
         np.testing.assert_allclose(model.action_noise._sigma, base * scale)
     with pytest.raises(ValueError):
         CurriculumCallback(noise_std=base, noise_min_scale=0.0)
+
+    # In learn, SB3 gives each of the 2 envs its own copy of the noise: the schedule must
+    # reach the copies, which are what is sampled.
+    model.num_timesteps = 1000
+    model.learning_starts = 10**6  # collect only
+    callback = CurriculumCallback(noise_std=base, noise_min_scale=0.1)
+    model.learn(total_timesteps=10, callback=callback, reset_num_timesteps=False)
+    copies = model.action_noise.noises
+    assert len(copies) == 2
+    for copy_ in copies:
+        np.testing.assert_allclose(copy_._sigma, base * schedule(1000) / 0.020)
+    samples = np.array([model.action_noise()[0] for _ in range(4000)])
+    np.testing.assert_allclose(samples.std(axis=0), base * schedule(1000) / 0.020, rtol=0.1)
     env.close()
 
 

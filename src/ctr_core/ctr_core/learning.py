@@ -26,6 +26,8 @@ from gymnasium import spaces
 import torch.nn.functional as F
 from stable_baselines3 import DDPG, HerReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import (ActionNoise, NormalActionNoise,
+                                            VectorizedActionNoise)
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
@@ -206,6 +208,16 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
         )
 
 
+def set_noise_std(noise: ActionNoise, std: np.ndarray) -> None:
+    """Set the std of a Gaussian action noise, or of each env's copy inside the
+    ``VectorizedActionNoise`` SB3 wraps it in for vectorised envs (the wrapper's own
+    ``_sigma`` is never read)."""
+    for each in noise.noises if isinstance(noise, VectorizedActionNoise) else [noise]:
+        if not isinstance(each, NormalActionNoise):
+            raise TypeError(f"cannot rescale {type(each).__name__}: not a NormalActionNoise")
+        each._sigma = np.array(std, dtype=float)
+
+
 class CurriculumCallback(BaseCallback):
     """Sets every training env's curriculum step to the model's total step count, at the start
     (and so after a resume) and every ``sync_every`` steps.
@@ -237,7 +249,7 @@ class CurriculumCallback(BaseCallback):
         if self.noise_std is not None:
             schedule = self.training_env.get_attr("tolerance_schedule", indices=[0])[0]
             scale = max(self.noise_min_scale, tolerance / schedule.initial)
-            self.model.action_noise._sigma = self.noise_std * scale
+            set_noise_std(self.model.action_noise, self.noise_std * scale)
             self.logger.record("curriculum/action_noise_scale", scale)
 
     def _on_training_start(self) -> None:
