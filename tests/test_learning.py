@@ -72,7 +72,8 @@ def test_resume_continues_from_checkpoint(smoke_run: Path, tmp_path: Path) -> No
     assert train.main(["--resume", str(resumed), "--steps", "800", "--no-progress"]) == 0
     summary = json.loads((resumed / "summary.json").read_text())
     assert summary["steps"] == 800
-    before = json.loads((smoke_run / "summary.json").read_text())["wall_s"]
+    # The resumed run's wall time goes on from its checkpoint's.
+    before = json.loads((smoke_run / "checkpoints" / "meta.json").read_text())["wall_s"]
     assert summary["wall_s"] > before
     with pytest.raises(SystemExit):
         train.main(["--config", str(smoke_run / "config.yaml"), "--out", str(smoke_run),

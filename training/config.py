@@ -37,7 +37,7 @@ DEFAULT_ALGO: dict[str, Any] = {
     "her_n_sampled_goal": 4,
     "her_goal_selection_strategy": "future",
     # One process per env; the gradient steps run while the envs step (both cores busy).
-    "subprocess_envs": False,
+    "subprocess_envs": True,
 }
 DEFAULT_ENV: dict[str, Any] = {
     "representation": "egocentric",
@@ -51,7 +51,10 @@ DEFAULT_ENV: dict[str, Any] = {
     "substeps": 1,
     "resample_start": False,
 }
-DEFAULT_EVAL: dict[str, Any] = {"every_steps": 20_000, "episodes": 100, "seed": 12345}
+# background: the evaluation episodes run in a worker process (the second core) while
+# training goes on.
+DEFAULT_EVAL: dict[str, Any] = {"every_steps": 20_000, "episodes": 100, "seed": 12345,
+                                "background": True}
 
 
 class ConfigError(ValueError):
@@ -152,8 +155,9 @@ def load_config(path: str | Path) -> TrainingConfig:
     for key in ("total_steps", "max_episode_steps", "checkpoint_every"):
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
-    if not isinstance(config.algo["subprocess_envs"], bool):
-        raise ConfigError(f"{path}: algo: subprocess_envs must be true or false")
+    for section, key in (("algo", "subprocess_envs"), ("eval", "background")):
+        if not isinstance(getattr(config, section)[key], bool):
+            raise ConfigError(f"{path}: {section}: {key} must be true or false")
     if len(config.algo["action_noise_std"]) != 6:
         raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
     return config

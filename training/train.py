@@ -32,11 +32,12 @@ CHECKPOINT_META = "meta.json"
 def build_model(config: TrainingConfig, env, out: Path):
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from ctr_core.learning import CurriculumHerReplayBuffer, GoalErrorExtractor, HerDDPG
+    from ctr_core.learning import (CurriculumHerReplayBuffer, GoalErrorExtractor, GoalPolicy,
+                                   HerDDPG)
 
     algo = config.algo
     return HerDDPG(
-        "MultiInputPolicy",
+        GoalPolicy,
         env,
         learning_rate=algo["learning_rate"],
         buffer_size=algo["buffer_size"],
@@ -102,7 +103,7 @@ def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer
     evaluation = ReachEvalCallback(config.eval_env_kwargs(), config.max_episode_steps,
                                    config.eval["every_steps"], config.eval["episodes"],
                                    out / "eval.csv", seed=config.eval["seed"],
-                                   background=config.algo["subprocess_envs"], verbose=1)
+                                   background=config.eval["background"], verbose=1)
 
     class CheckpointCallback(BaseCallback):
         def __init__(self) -> None:

@@ -31,6 +31,7 @@ from stable_baselines3.common.noise import (ActionNoise, NormalActionNoise,
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3.policies import MultiInputPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from ctr_core.evaluation import run_episodes
@@ -142,6 +143,16 @@ class HerDDPG(DDPG):
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
 
 
+class GoalPolicy(MultiInputPolicy):
+    """SB3's ``MultiInputPolicy`` (DDPG actor and critic on the goal-env dict) that skips the
+    train/eval switch when the mode is already set: SB3 switches before every action, and
+    walking the module tree twice per env step cost about 5 % of the training time."""
+
+    def set_training_mode(self, mode: bool) -> None:
+        if mode != self.training:
+            super().set_training_mode(mode)
+
+
 class GoalErrorExtractor(BaseFeaturesExtractor):
     """Torch twin of :func:`ctr_core.observation.policy_input` (eq. 5, scaled).
 
@@ -180,6 +191,12 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
     sample); here the tolerance in force at collection is read from the stored next
     observation instead, and the reward is computed in the buffer (no env round trip).
     """
+
+    def to_torch(self, array: np.ndarray, copy: bool = True) -> th.Tensor:
+        # Sampled arrays are fresh (fancy indexing): on the CPU, take them without a copy.
+        if self.device.type == "cpu" and array.flags.owndata and array.flags.c_contiguous:
+            return th.from_numpy(array)
+        return super().to_torch(array, copy)
 
     def _get_virtual_samples(self, batch_indices: np.ndarray, env_indices: np.ndarray,
                              env: VecNormalize | None = None) -> DictReplayBufferSamples:
