@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
             results[mode] = run(args.config, args.steps, mode, Path(folder))
             rate = results[mode]["steps_per_s"]
             print(f"{mode:>10}: {rate:6.1f} env steps/s over {args.steps} steps "
-                  f"({results[mode]['wall_s']:.0f} s; 500k steps in {500_000 / rate / 60:.0f} min)")
+                  f"({results[mode]['wall_s']:.0f} s; 500k steps in "
+                  f"{500_000 / rate / 60:.0f} min)")
     if "inline" in results:
         for mode in results:
             if mode != "inline":

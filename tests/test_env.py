@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import ctr_core
 from ctr_core.curriculum import GoalTolerance
 from ctr_core.env import CTRReachEnv, SensorNoise
-from ctr_core.joints import joint_features, to_absolute, to_relative
+from ctr_core.joints import joint_features, joints_from_features, to_absolute, to_relative
 from ctr_core.observation import InputScaling, make_observation, policy_input
 
 
@@ -161,6 +161,12 @@ def test_egocentric_round_trip_and_features() -> None:
                                np.angle(np.exp(1j * relative[:, 3:])), atol=1e-12)
     np.testing.assert_allclose(ego[:, 2::3], relative[:, :3])
     np.testing.assert_allclose(proprio[:, 2::3], joints[:, :3])
+    # And back: the same joints, rotations up to whole turns.
+    for features, representation in ((ego, "egocentric"), (proprio, "proprioceptive")):
+        decoded = joints_from_features(features, representation)
+        np.testing.assert_allclose(decoded[:, :3], joints[:, :3], atol=1e-15)
+        np.testing.assert_allclose(np.exp(1j * decoded[:, 3:]), np.exp(1j * joints[:, 3:]),
+                                   atol=1e-12)
 
 
 def test_policy_input_is_eq5() -> None:

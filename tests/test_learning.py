@@ -301,3 +301,43 @@ def test_background_evaluation_writes_the_in_line_rows_in_step_order(tmp_path: P
     assert len(rows[False]) == 3 and rows[True] == rows[False]
     assert [row.split(",")[0] for row in rows[True][1:]] == ["1000", "2000"]
     env.close()
+
+
+def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Path,
+                                                                   tmp_path: Path) -> None:
+    import evaluate
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)
+    for controller, arguments in (("policy", ["--policy", str(policy)]),
+                                  ("jacobian", ["--controller", "jacobian"])):
+        out = tmp_path / f"{controller}.json"
+        assert evaluate.main([*arguments, "--episodes", "3", "--seed", "1",
+                              "--json", str(out)]) == 0
+        figures = json.loads(out.read_text())
+        assert figures["controller"] == controller and figures["episodes"] == 3
+        assert figures["goal_tolerance_mm"] == pytest.approx(1.0)
+        assert 0.0 <= figures["success_rate"] <= 1.0 and figures["mean_error_mm"] > 0.0
+    with pytest.raises(SystemExit):
+        evaluate.main(["--episodes", "3"])  # the policy controller needs --policy
+
+
+@pytest.mark.parametrize("representation", ["egocentric", "proprioceptive"])
+def test_jacobian_baseline_reaches_a_nearby_goal_through_the_observation(
+        representation: str) -> None:
+    import evaluate
+
+    robot = ctr_core.load_robot()
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=60, representation=representation,
+                   curriculum="constant", substeps=10, robot=robot)
+    start = robot.home_joints + np.array([-0.03, -0.02, -0.01, 0.4, -0.3, 0.2])
+    start = robot.clip(start)
+    goal_joints = robot.clip(start + np.array([-0.01, 0.005, 0.0, 0.3, 0.2, -0.2]))
+    goal = robot.forward(goal_joints).position
+    act = evaluate._jacobian_policy(env.unwrapped, robot)
+    observation, _ = env.reset(seed=0, options={"joints": start, "goal": goal})
+    for _ in range(60):
+        observation, _, terminated, _, info = env.step(act(observation))
+        if terminated:
+            break
+    assert info["is_success"] and info["error"] <= 1e-3

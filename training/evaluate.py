@@ -6,6 +6,11 @@
 Each episode: start where the previous one ended (uniformly sampled valid joints with
 ``--resample-start``), a goal from uniformly sampled valid joints, the deterministic actor for
 up to 150 steps or until the tip is within the policy's goal tolerance (1 mm).
+
+``--controller jacobian`` runs the model-based baseline (``ctr_core.baseline``, damped least
+squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) on the same
+episodes instead, with the step bounds of the policy given (or the paper's, 10 substeps) and
+a 1 mm tolerance.
 """
 
 from __future__ import annotations
@@ -16,28 +21,75 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime
 
 
-def evaluate(policy: Path, episodes: int, seed: int, noise: str | None,
-             resample_start: bool = False, max_episode_steps: int = 150) -> dict:
+def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
+             resample_start: bool = False, max_episode_steps: int = 150,
+             controller: str = "policy") -> dict:
+    """Table II figures of ``policy`` (or of the jacobian baseline) on ``episodes`` episodes.
+
+    :param policy: exported policy folder; with ``controller="jacobian"`` optional (its step
+        bounds and tolerance are used if given)
+    :param controller: ``policy`` or ``jacobian``
+    """
     robot = ctr_core.load_robot()
-    runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
+    if policy is not None:
+        runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
+        env_kwargs = runtime.env_kwargs()
+    elif controller == "policy":
+        raise ValueError("the policy controller needs a policy folder")
+    else:
+        env_kwargs = {"curriculum": "constant", "final_tolerance": 1e-3, "substeps": 10}
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps, noise=noise,
-                   resample_start=resample_start, robot=robot, **runtime.env_kwargs())
-    summary = run_episodes(env, runtime.act, episodes, seed)
-    summary.update({"policy": str(policy), "seed": seed, "noise": noise,
-                    "goal_tolerance_mm": runtime.goal_tolerance * 1e3})
+                   resample_start=resample_start, robot=robot, **env_kwargs)
+    if controller == "jacobian":
+        act = _jacobian_policy(env.unwrapped, robot)
+    else:
+        act = runtime.act
+    summary = run_episodes(env, act, episodes, seed)
+    summary.update({"controller": controller,
+                    "policy": None if policy is None else str(policy), "seed": seed,
+                    "noise": noise, "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3})
     return summary
+
+
+def _jacobian_policy(env, robot):
+    """The baseline as an ``act(observation)``: it reads the measured joints and tip from the
+    observation (eq. 5 is egocentric or proprioceptive; the env's representation decodes
+    it) and the goal from ``desired_goal``, and returns the normalised action."""
+    from ctr_core.baseline import JacobianController
+    from ctr_core.joints import joints_from_features
+
+    controller = JacobianController(robot, env.limits)
+    bound = env.limits.delta_bound
+    last_goal = None
+
+    def act(observation):
+        nonlocal last_goal
+        goal = np.asarray(observation["desired_goal"], dtype=float)
+        if last_goal is None or not np.array_equal(goal, last_goal):
+            controller.reset()  # a new episode: the robot may be on another branch
+            last_goal = goal
+        # clip wraps the decoded rotations to [-pi, pi) and undoes float32 rounding of eqs. 3-4.
+        joints = robot.clip(joints_from_features(observation["observation"][:9],
+                                                 env.representation))
+        delta = controller.joint_delta(joints, observation["achieved_goal"], goal)
+        return delta / bound
+
+    return act
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", type=Path, required=True, help="exported policy folder")
+    parser.add_argument("--policy", type=Path, help="exported policy folder (required for "
+                        "the policy controller)")
+    parser.add_argument("--controller", choices=["policy", "jacobian"], default="policy")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
@@ -47,9 +99,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.controller == "policy" and args.policy is None:
+        parser.error("--policy is required with --controller policy")
     try:
         summary = evaluate(args.policy, args.episodes, args.seed,
-                           None if args.noise == "none" else args.noise, args.resample_start)
+                           None if args.noise == "none" else args.noise, args.resample_start,
+                           controller=args.controller)
     except PolicyLoadError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

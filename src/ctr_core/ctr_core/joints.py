@@ -46,6 +46,19 @@ def joint_features(joints: np.ndarray, representation: Representation | str) -> 
     return features
 
 
+def joints_from_features(features: np.ndarray, representation: Representation | str
+                         ) -> np.ndarray:
+    """Inverse of :func:`joint_features`: absolute joints (beta_1..3 m, alpha_1..3 rad in
+    (-pi, pi]) from the nine features. Works on (..., 9) arrays -> (..., 6)."""
+    features = np.asarray(features, dtype=float)
+    joints = np.empty(features.shape[:-1] + (6,))
+    joints[..., 0:3] = features[..., 2::3]
+    joints[..., 3:6] = np.arctan2(features[..., 1::3], features[..., 0::3])
+    if Representation(representation) is Representation.EGOCENTRIC:
+        joints = to_absolute(joints)
+    return joints
+
+
 # Names of the six joints in the order of q (sensor_msgs/JointState of the ROS nodes).
 JOINT_NAMES = (
     "tube_1_translation", "tube_2_translation", "tube_3_translation",
