@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -341,3 +342,49 @@ def test_jacobian_baseline_reaches_a_nearby_goal_through_the_observation(
         if terminated:
             break
     assert info["is_success"] and info["error"] <= 1e-3
+
+
+def _descendants(pid: int) -> list[int]:
+    found, todo = [], [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").iterdir():
+            children = [int(child) for child in (task / "children").read_text().split()]
+            found += children
+            todo += children
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        return "zombie" not in Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_killed_training_leaves_no_worker_behind(signum: int, tmp_path: Path) -> None:
+    import subprocess
+    import time
+
+    config_path = tmp_path / "kill.yaml"
+    config_path.write_text(yaml.safe_dump(dict(
+        SMOKE_CONFIG, total_steps=100_000, eval={"every_steps": 200, "episodes": 20})))
+    process = subprocess.Popen(
+        [sys.executable, str(ROOT / "training" / "train.py"), "--config", str(config_path),
+         "--out", str(tmp_path / "run"), "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in process.stdout:  # an evaluation has ended and the next one is running
+            if line.startswith("eval at 200"):
+                break
+        workers = _descendants(process.pid)
+        # env workers (forkserver and its children), the evaluation worker (spawned)
+        assert len(workers) >= 4, workers
+    finally:
+        process.send_signal(signum)
+        code = process.wait(60)
+    assert code == (143 if signum == signal.SIGTERM else -signal.SIGKILL)
+    deadline = time.monotonic() + 20
+    while any(_running(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)  # polling /proc: the workers see their parent gone and exit
+    assert not [pid for pid in workers if _running(pid)]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -133,6 +134,10 @@ def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer
     return CallbackList([curriculum, evaluation, CheckpointCallback()])
 
 
+def _exit_on_signal(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -199,10 +204,21 @@ def main(argv: list[str] | None = None) -> int:
                                                          config.checkpoint_every), run_meta,
                                started)
     remaining = config.total_steps - done_steps
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=callbacks,
-                    reset_num_timesteps=resume_meta is None,
-                    progress_bar=not args.no_progress)
+    # SIGTERM (a scheduler, kill) unwinds like Ctrl-C, so the env and evaluation workers stop
+    # with the run; the last checkpoint is what --resume continues from.
+    signal.signal(signal.SIGTERM, _exit_on_signal)
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=callbacks,
+                        reset_num_timesteps=resume_meta is None,
+                        progress_bar=not args.no_progress)
+    except BaseException:
+        env.close()
+        raise
+    finally:
+        for callback in callbacks.callbacks:
+            if hasattr(callback, "close"):
+                callback.close()
     wall_s = wall_before + time.perf_counter() - started
     model.save(out / "model.zip")
     steps = int(model.num_timesteps)

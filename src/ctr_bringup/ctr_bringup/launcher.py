@@ -18,7 +18,6 @@ same parameter file.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import shutil
 import signal
@@ -28,6 +27,8 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from ctr_core.processes import die_with_parent
 
 PACKAGE = "ctr_bringup"
 PARAMS_FILE = "ctr_stack.yaml"
@@ -111,19 +112,11 @@ def parse_overrides(items: list[str]) -> dict[str, list[str]]:
     return overrides
 
 
-try:  # loaded here, not in the forked child (no imports between fork and exec)
-    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
-except OSError:
-    _LIBC = None
-PR_SET_PDEATHSIG = 1
-
-
 def _terminate_with_parent() -> None:
-    """In the child before exec: SIGTERM it if the launcher dies, even by SIGKILL (Linux
-    PR_SET_PDEATHSIG), so that no node outlives its launcher. Elsewhere Ctrl-C and SIGTERM
-    still stop the children in order."""
-    if _LIBC is not None:
-        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    """In the child before exec: SIGTERM it if the launcher dies, even by SIGKILL, so that no
+    node outlives its launcher. Elsewhere Ctrl-C and SIGTERM still stop the children in
+    order."""
+    die_with_parent(signal.SIGTERM)
 
 
 class Stack:

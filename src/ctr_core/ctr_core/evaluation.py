@@ -3,10 +3,14 @@ following with the goal advanced on a clock (Figs. 7-8). No torch or SB3 needed.
 
 from __future__ import annotations
 
-from typing import Callable
+import multiprocessing
+import os
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
+
+from ctr_core.observation import InputScaling
 
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 
@@ -123,3 +127,84 @@ def segment_tracking_errors(goal_times: np.ndarray, goals: np.ndarray, tip_times
     desired = np.array(desired).reshape(-1, 3)
     achieved = np.array(achieved).reshape(-1, 3)
     return np.linalg.norm(achieved - desired, axis=1), desired, achieved
+
+
+_EVAL_ENVS: dict[str, gym.Env] = {}
+
+
+def evaluate_actor(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
+                   env_kwargs: dict[str, Any], max_episode_steps: int, episodes: int,
+                   seed: int) -> dict[str, float]:
+    """:func:`run_episodes` of a numpy actor (:func:`ctr_core.runtime.mlp_actions`) on a
+    ``CTRReach-v0`` made from ``env_kwargs`` (kept for the next call in this process).
+
+    :param layers: the actor's [(W, b), ...], input first
+    :param scaling: its input scaling
+    """
+    import ctr_core  # noqa: F401  (registers the env id in a worker process)
+    from ctr_core.runtime import mlp_actions
+
+    key = repr((sorted(env_kwargs.items()), max_episode_steps))
+    if key not in _EVAL_ENVS:
+        _EVAL_ENVS[key] = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps,
+                                   **env_kwargs)
+    return run_episodes(_EVAL_ENVS[key],
+                        lambda observation: mlp_actions(layers, scaling, observation),
+                        episodes, seed)
+
+
+def _evaluation_worker(connection, parent: int, arguments: tuple) -> None:
+    from ctr_core.processes import die_with_parent
+
+    die_with_parent()
+    if os.getppid() != parent:  # the parent died before the line above
+        return
+    try:
+        connection.send(("ok", evaluate_actor(*arguments)))
+    except Exception as error:  # reported to, and raised in, the training process
+        connection.send(("error", f"{type(error).__name__}: {error}"))
+    finally:
+        connection.close()
+
+
+class BackgroundEvaluation:
+    """:func:`evaluate_actor` in a fresh worker process (spawned: no torch state is copied),
+    which the kernel stops if this process dies.
+
+    :param arguments: those of :func:`evaluate_actor`
+    """
+
+    def __init__(self, *arguments: Any) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._connection, child = context.Pipe(duplex=False)
+        self._process = context.Process(target=_evaluation_worker,
+                                        args=(child, os.getpid(), arguments), daemon=True)
+        self._process.start()
+        child.close()
+
+    def done(self) -> bool:
+        """Whether the result is ready (or the worker ended without one)."""
+        return self._connection.poll() or not self._process.is_alive()
+
+    def result(self) -> dict[str, float]:
+        """The summary, waiting for it if need be.
+
+        :raises RuntimeError: the evaluation failed or its worker died
+        """
+        try:
+            status, value = self._connection.recv()
+        except EOFError:
+            self._process.join()
+            raise RuntimeError(f"evaluation worker died (exit code {self._process.exitcode})") \
+                from None
+        self._process.join()
+        if status != "ok":
+            raise RuntimeError(f"evaluation failed: {value}")
+        return value
+
+    def cancel(self) -> None:
+        """Stop the worker now."""
+        if self._process.is_alive():
+            self._process.kill()
+        self._process.join()
+        self._connection.close()

@@ -34,7 +34,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import MultiInputPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
-from ctr_core.evaluation import run_episodes
+from ctr_core.evaluation import BackgroundEvaluation, evaluate_actor
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
 
@@ -296,34 +296,15 @@ def actor_layers(model: DDPG) -> tuple[list[tuple[np.ndarray, np.ndarray]], Inpu
              for layer in linears], scaling)
 
 
-_EVAL_ENVS: dict[str, gym.Env] = {}
-
-
-def evaluate_actor(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
-                   env_kwargs: dict[str, Any], max_episode_steps: int, episodes: int,
-                   seed: int) -> dict[str, float]:
-    """:func:`ctr_core.evaluation.run_episodes` of a numpy actor on a ``CTRReach-v0`` made
-    from ``env_kwargs`` (kept for the next call in this process: an evaluation worker)."""
-    import ctr_core  # noqa: F401  (registers the env id in a worker process)
-    from ctr_core.runtime import mlp_actions
-
-    key = repr((sorted(env_kwargs.items()), max_episode_steps))
-    if key not in _EVAL_ENVS:
-        _EVAL_ENVS[key] = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps,
-                                   **env_kwargs)
-    return run_episodes(_EVAL_ENVS[key],
-                        lambda observation: mlp_actions(layers, scaling, observation),
-                        episodes, seed)
-
-
 class ReachEvalCallback(BaseCallback):
     """Periodic evaluation of the deterministic actor: mean final error and success rate vs
     training step, logged to TensorBoard/CSV and appended to ``csv_path``.
 
     The actor is evaluated as exported (numpy, :func:`ctr_core.runtime.mlp_actions`), on a
     copy of its weights taken at the evaluation step. With ``background``, the episodes run in
-    a worker process while training goes on; rows are written in step order as they finish,
-    and all of them before training ends.
+    a worker process while training goes on (one at a time: training waits for the previous
+    one when the next is due); rows are written in step order as they finish, and all of them
+    before training ends.
 
     :param env_kwargs: ``CTRReach-v0`` options of the evaluation (final tolerance, no curriculum)
     :param max_episode_steps: episode time limit
@@ -346,34 +327,30 @@ class ReachEvalCallback(BaseCallback):
         self.seed = seed
         self.background = bool(background)
         self._next = 0
-        self._executor = None
-        self._pending: list[tuple[int, Any]] = []  # (step, future), oldest first
+        self._pending: list[tuple[int, BackgroundEvaluation]] = []  # oldest first
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
-        if self.background and self._executor is None:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-
-            self._executor = ProcessPoolExecutor(
-                1, mp_context=multiprocessing.get_context("forkserver"))
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every_steps
             self.evaluate()
         while self._pending and self._pending[0][1].done():
-            step, future = self._pending.pop(0)
-            self._record(step, future.result())
+            step, evaluation = self._pending.pop(0)
+            self._record(step, evaluation.result())
         return True
 
     def _on_training_end(self) -> None:
         while self._pending:
-            step, future = self._pending.pop(0)
-            self._record(step, future.result())
-        if self._executor is not None:
-            self._executor.shutdown()
-            self._executor = None
+            step, evaluation = self._pending.pop(0)
+            self._record(step, evaluation.result())
+
+    def close(self) -> None:
+        """Stop any evaluation still running (training was cut short); its row is lost."""
+        for _, evaluation in self._pending:
+            evaluation.cancel()
+        self._pending.clear()
 
     def evaluate(self) -> dict[str, float] | None:
         """Evaluate the actor as it is now; returns the summary, or None if it runs in the
@@ -381,9 +358,10 @@ class ReachEvalCallback(BaseCallback):
         layers, scaling = actor_layers(self.model)
         arguments = (layers, scaling, self.env_kwargs, self.max_episode_steps, self.episodes,
                      self.seed)
-        if self._executor is not None:
-            self._pending.append((self.num_timesteps,
-                                  self._executor.submit(evaluate_actor, *arguments)))
+        if self.background:
+            # One worker at a time: one still running when the next is due is waited for.
+            self._on_training_end()
+            self._pending.append((self.num_timesteps, BackgroundEvaluation(*arguments)))
             return None
         summary = evaluate_actor(*arguments)
         self._record(self.num_timesteps, summary)

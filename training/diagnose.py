@@ -1,0 +1,151 @@
+"""Where a reaching policy fails: the Table II episodes of ``evaluate.py``, one by one.
+
+    .venv/bin/python training/diagnose.py --policy training/policies/ego_decay \
+        [--episodes 150] [--seed 0] [--far-mm 15] [--low-z-mm 80] \
+        [--model MODEL.zip --config RUN/config.yaml] [--json FILE]
+
+For each episode (same goals and starts as ``evaluate.py --seed S``): the final and the
+smallest error, the snaps, the goal and the final joints. The summary counts
+
+* **far** episodes (final error > ``--far-mm``), and how many of them have a goal within
+  ``--low-z-mm`` of the base (the tubes retracted against eqs. 3-4);
+* **stalled** episodes (not far, not successful): the policy stops short of the goal.
+
+With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
+critic at each stalled episode's last state: Q of the actor's action against the one-step
+outcome of 300 perturbed actions (std 0.02-0.4), i.e. whether the critic knows that the
+robot is not about to succeed and which actions would reach the goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import ctr_core
+from ctr_core.runtime import PolicyRuntime
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+PERTURBATION_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
+PERTURBATIONS_PER_STD = 60
+
+
+def critic_probe(model, env, observation: dict, action: np.ndarray,
+                 rng: np.random.Generator) -> dict:
+    """Q of the actor's action and of perturbed ones, against their one-step errors."""
+    import torch as th
+
+    def q_value(candidate: np.ndarray) -> float:
+        batch = {key: th.as_tensor(np.asarray(value, dtype=np.float32)[None])
+                 for key, value in observation.items()}
+        with th.no_grad():
+            return float(model.critic.q1_forward(
+                batch, th.as_tensor(np.asarray(candidate, dtype=np.float32)[None])))
+
+    candidates = [action] + [np.clip(action + rng.normal(0.0, std, 6), -1.0, 1.0)
+                             for std in PERTURBATION_STDS for _ in range(PERTURBATIONS_PER_STD)]
+    values, errors = [], []
+    for candidate in candidates:
+        trial = copy.deepcopy(env)
+        _, _, _, _, info = trial.step(candidate)
+        values.append(q_value(candidate))
+        errors.append(info["error"] * 1e3)
+    values, errors = np.array(values), np.array(errors)
+    reaching = errors[1:] <= env.goal_tolerance * 1e3
+    return {"q_actor": float(values[0]), "next_error_actor_mm": float(errors[0]),
+            "perturbed_reaching": int(reaching.sum()), "perturbed": int(len(reaching)),
+            "q_of_best_q_action": float(values.max()),
+            "next_error_of_best_q_action_mm": float(errors[np.argmax(values)])}
+
+
+def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
+             model=None) -> dict:
+    robot = ctr_core.load_robot()
+    runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, **runtime.env_kwargs())
+    base = env.unwrapped
+    rng = np.random.default_rng(seed)
+    rows = []
+    observation, info = env.reset(seed=seed)
+    for episode in range(episodes):
+        if episode > 0:
+            observation, info = env.reset()
+        errors, snaps = [], 0
+        for _ in range(150):
+            observation, _, terminated, truncated, info = env.step(runtime.act(observation))
+            errors.append(info["error"] * 1e3)
+            snaps += bool(info["snapped"])
+            if terminated or truncated:
+                break
+        row = {"episode": episode, "final_error_mm": errors[-1], "min_error_mm": min(errors),
+               "snaps": snaps, "success": bool(info["is_success"]),
+               "goal_mm": (base.goal * 1e3).round(1).tolist(),
+               "final_joints": base.joints.round(4).tolist()}
+        if model is not None and not row["success"] and errors[-1] <= far_mm:
+            row["critic"] = critic_probe(model, base, observation, runtime.act(observation),
+                                         rng)
+        rows.append(row)
+    far = [row for row in rows if row["final_error_mm"] > far_mm]
+    stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
+    summary = {
+        "policy": str(policy), "episodes": episodes, "seed": seed,
+        "success_rate": float(np.mean([row["success"] for row in rows])),
+        "far": len(far), "far_mm": far_mm,
+        "far_with_low_goal": sum(row["goal_mm"][2] < low_z_mm for row in far),
+        "low_z_mm": low_z_mm,
+        "goals_low": sum(row["goal_mm"][2] < low_z_mm for row in rows),
+        "far_with_snaps": sum(row["snaps"] > 0 for row in far),
+        "stalled": len(stalled),
+        "stalled_median_final_error_mm": float(np.median(
+            [row["final_error_mm"] for row in stalled])) if stalled else None,
+    }
+    probed = [row["critic"] for row in stalled if "critic" in row]
+    if probed:
+        summary["critic"] = {
+            "stalled_probed": len(probed),
+            "median_q_actor": float(np.median([p["q_actor"] for p in probed])),
+            "q_floor": -1.0 / (1.0 - float(model.gamma)),
+            "with_any_reaching_perturbation": sum(p["perturbed_reaching"] > 0 for p in probed),
+            "median_reaching_perturbations": float(np.median(
+                [p["perturbed_reaching"] for p in probed])),
+        }
+    return {"summary": summary, "episodes": rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", type=Path, required=True, help="exported policy folder")
+    parser.add_argument("--episodes", type=int, default=150)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--far-mm", type=float, default=15.0)
+    parser.add_argument("--low-z-mm", type=float, default=80.0)
+    parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")
+    parser.add_argument("--config", type=Path, help="its run's config.yaml (with --model)")
+    parser.add_argument("--json", type=Path, help="write summary and episodes here")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    model = None
+    if args.model is not None:
+        from config import load_config
+        from export import find_config, load_model
+
+        model = load_model(args.model, load_config(args.config or find_config(args.model)))
+    result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model)
+    print(json.dumps(result["summary"], indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
