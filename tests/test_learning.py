@@ -388,3 +388,24 @@ def test_killed_training_leaves_no_worker_behind(signum: int, tmp_path: Path) ->
     while any(_running(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)  # polling /proc: the workers see their parent gone and exit
     assert not [pid for pid in workers if _running(pid)]
+
+
+def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
+                                                            tmp_path: Path) -> None:
+    import diagnose
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)
+    out = tmp_path / "diagnosis.json"
+    assert diagnose.main(["--policy", str(policy), "--episodes", "3", "--far-mm", "1000",
+                          "--model", str(smoke_run / "model.zip"), "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    summary, episodes = result["summary"], result["episodes"]
+    assert len(episodes) == 3 and summary["far"] == 0  # nothing is 1 m off
+    successes = sum(episode["success"] for episode in episodes)
+    assert summary["stalled"] == 3 - successes
+    probed = [episode["critic"] for episode in episodes if "critic" in episode]
+    assert len(probed) == summary["stalled"]
+    for probe in probed:
+        assert probe["perturbed"] == 300 and 0 <= probe["perturbed_reaching"] <= 300
+        assert probe["next_error_actor_mm"] > 0.0 and np.isfinite(probe["q_actor"])
