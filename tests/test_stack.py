@@ -66,8 +66,8 @@ def test_jacobian_baseline_reaches_a_goal() -> None:
 @pytest.mark.skipif(not default_policy_path("ego_decay").is_dir(),
                     reason="training/policies/ego_decay is not shipped yet")
 def test_shipped_policy_reaches_a_goal() -> None:
-    # 3 mm: the shipped ego-decay policy is an interim one (median error 2.1 mm at 1 mm, see
-    # training/results/README.md); the tolerance is also its input, as in training.
+    # 3 mm: the shipped ego-decay policy does not reach the 1 mm targets yet (median error
+    # 2.1 mm at 1 mm, training/results/README.md); the tolerance is also its input.
     _reach([f"policy.policy:={default_policy_path('ego_decay')}", "policy.goal_tolerance:=0.003"],
            _reachable_goal(12), timeout=60, tolerance=3e-3)
 
