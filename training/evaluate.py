@@ -75,9 +75,9 @@ def _jacobian_policy(env, robot):
         if last_goal is None or not np.array_equal(goal, last_goal):
             controller.reset()  # a new episode: the robot may be on another branch
             last_goal = goal
-        # clip wraps the decoded rotations to [-pi, pi) and undoes float32 rounding of eqs. 3-4.
-        joints = robot.clip(joints_from_features(observation["observation"][:9],
-                                                 env.representation))
+        # joint_delta clips the joints: it wraps the decoded rotations to [-pi, pi) and undoes
+        # the float32 rounding of eqs. 3-4.
+        joints = joints_from_features(observation["observation"][:9], env.representation)
         delta = controller.joint_delta(joints, observation["achieved_goal"], goal)
         return delta / bound
 

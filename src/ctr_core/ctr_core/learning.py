@@ -342,6 +342,9 @@ class ReachEvalCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
+        self._wait_for_pending()
+
+    def _wait_for_pending(self) -> None:
         while self._pending:
             step, evaluation = self._pending.pop(0)
             self._record(step, evaluation.result())
@@ -360,7 +363,7 @@ class ReachEvalCallback(BaseCallback):
                      self.seed)
         if self.background:
             # One worker at a time: one still running when the next is due is waited for.
-            self._on_training_end()
+            self._wait_for_pending()
             self._pending.append((self.num_timesteps, BackgroundEvaluation(*arguments)))
             return None
         summary = evaluate_actor(*arguments)
