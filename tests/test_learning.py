@@ -122,6 +122,52 @@ def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: 
                                obs["achieved_goal"] - obs["desired_goal"], atol=1e-7)
 
 
+def test_terminal_on_success_ends_relabelled_transitions_that_reach_their_goal(
+        smoke_run: Path) -> None:
+    config = load_config(smoke_run / "config.yaml")
+    model = load_model(smoke_run / "model.zip", config)
+    model.load_replay_buffer(smoke_run / "checkpoints" / "replay_buffer.pkl")
+    buffer = model.replay_buffer
+    assert buffer.terminal_on_success is False  # the paper-settings default
+    rng = np.random.default_rng(1)
+    batch = rng.integers(0, buffer.pos, 400)
+    envs = rng.integers(0, buffer.n_envs, 400)
+    stored = buffer.dones[batch, envs] * (1 - buffer.timeouts[batch, envs])
+
+    def sample(terminal_on_success: bool):
+        buffer.terminal_on_success = terminal_on_success
+        np.random.seed(7)  # the same relabelled goals both times
+        samples = buffer._get_virtual_samples(batch, envs)
+        return samples.rewards.numpy().ravel(), samples.dones.numpy().ravel()
+
+    rewards_off, dones_off = sample(False)
+    rewards_on, dones_on = sample(True)
+    np.testing.assert_array_equal(rewards_on, rewards_off)
+    np.testing.assert_array_equal(dones_off, stored)
+    np.testing.assert_array_equal(dones_on, np.maximum(stored, rewards_on == 0))
+    assert ((rewards_on == 0) & (stored == 0)).any()  # the option changes some transitions
+
+
+def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path) -> None:
+    from config import ConfigError
+
+    config_path = tmp_path / "terminal.yaml"
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings["algo"]["her_terminal_on_success"] = True
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    env = training_envs(config.env_kwargs(), 1, 0, 40)
+    try:
+        model = train.build_model(config, env, tmp_path)
+        assert model.replay_buffer.terminal_on_success is True
+    finally:
+        env.close()
+    settings["algo"]["her_terminal_on_success"] = "yes"
+    config_path.write_text(yaml.safe_dump(settings))
+    with pytest.raises(ConfigError, match="her_terminal_on_success"):
+        load_config(config_path)
+
+
 def test_extractor_matches_numpy_policy_input() -> None:
     env = gym.make(ctr_core.ENV_ID, noise="paper")
     scaling = InputScaling(extension=0.2, error=0.005, tolerance=0.02)

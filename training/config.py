@@ -36,6 +36,9 @@ DEFAULT_ALGO: dict[str, Any] = {
     "clip_target": True,
     "her_n_sampled_goal": 4,
     "her_goal_selection_strategy": "future",
+    # Relabelled transitions that reach their new goal end there (as the env's episodes do);
+    # off in the paper-settings runs (the authors' and SB3's HER keep the stored done).
+    "her_terminal_on_success": False,
     # One process per env; the gradient steps run while the envs step (both cores busy).
     "subprocess_envs": True,
 }
@@ -155,7 +158,8 @@ def load_config(path: str | Path) -> TrainingConfig:
     for key in ("total_steps", "max_episode_steps", "checkpoint_every"):
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
-    for section, key in (("algo", "subprocess_envs"), ("eval", "background")):
+    for section, key in (("algo", "subprocess_envs"), ("algo", "her_terminal_on_success"),
+                         ("eval", "background")):
         if not isinstance(getattr(config, section)[key], bool):
             raise ConfigError(f"{path}: {section}: {key} must be true or false")
     if len(config.algo["action_noise_std"]) != 6:

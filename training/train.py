@@ -53,7 +53,8 @@ def build_model(config: TrainingConfig, env, out: Path):
         action_noise=NormalActionNoise(np.zeros(6), np.asarray(algo["action_noise_std"])),
         replay_buffer_class=CurriculumHerReplayBuffer,
         replay_buffer_kwargs={"n_sampled_goal": algo["her_n_sampled_goal"],
-                              "goal_selection_strategy": algo["her_goal_selection_strategy"]},
+                              "goal_selection_strategy": algo["her_goal_selection_strategy"],
+                              "terminal_on_success": algo["her_terminal_on_success"]},
         policy_kwargs={
             "net_arch": list(algo["net_arch"]),
             "features_extractor_class": GoalErrorExtractor,

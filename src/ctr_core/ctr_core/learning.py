@@ -190,7 +190,22 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
     SB3 calls ``env.compute_reward`` with empty infos unless ``copy_info_dict`` (a deep copy per
     sample); here the tolerance in force at collection is read from the stored next
     observation instead, and the reward is computed in the buffer (no env round trip).
+
+    :param terminal_on_success: a relabelled transition that reaches its new goal ends there
+        (done = 1, target = reward 0), as the env ends an episode at success. Off (the
+        default, as SB3 and the authors' stable-baselines), it keeps the stored done and
+        bootstraps from the goal state, whose value the critic must learn from the few
+        transitions that start at a goal.
+    :param args: passed to :class:`stable_baselines3.HerReplayBuffer`
+    :param kwargs: passed to :class:`stable_baselines3.HerReplayBuffer`
     """
+
+    # Class default: buffers pickled before the option existed load with it off.
+    terminal_on_success = False
+
+    def __init__(self, *args: Any, terminal_on_success: bool = False, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.terminal_on_success = bool(terminal_on_success)
 
     def to_torch(self, array: np.ndarray, copy: bool = True) -> th.Tensor:
         # Sampled arrays are fresh (fancy indexing): on the CPU, take them without a copy.
@@ -212,15 +227,16 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
                                 next_obs["observation"][:, TOLERANCE_INDEX])
         obs = self._normalize_obs(obs, env)
         next_obs = self._normalize_obs(next_obs, env)
+        # Only use dones that are not due to timeouts.
+        dones = (self.dones[batch_indices, env_indices]
+                 * (1 - self.timeouts[batch_indices, env_indices]))
+        if self.terminal_on_success:
+            dones = np.maximum(dones, (rewards == 0.0).astype(dones.dtype))
         return DictReplayBufferSamples(
             observations={key: self.to_torch(value) for key, value in obs.items()},
             actions=self.to_torch(self.actions[batch_indices, env_indices]),
             next_observations={key: self.to_torch(value) for key, value in next_obs.items()},
-            # Only use dones that are not due to timeouts.
-            dones=self.to_torch(
-                self.dones[batch_indices, env_indices]
-                * (1 - self.timeouts[batch_indices, env_indices])
-            ).reshape(-1, 1),
+            dones=self.to_torch(dones).reshape(-1, 1),
             rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
         )
 
