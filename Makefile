@@ -38,7 +38,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 .PHONY: setup test demo demo-model bench bench-loop lock clean
 
-NODE_PACKAGES := ctr_sim_node ctr_trajectory_node ctr_policy_node ctr_bringup
+NODE_PACKAGES := ctr_ros_util ctr_sim_node ctr_trajectory_node ctr_policy_node ctr_bringup
 
 setup: $(STAMPS)/requirements $(STAMPS)/ctr_interfaces $(STAMPS)/ctr_core \
 	$(NODE_PACKAGES:%=$(STAMPS)/%)

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ctr_core</exec_depend>
+  <exec_depend>ctr_ros_util</exec_depend>
   <exec_depend>ctr_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -23,15 +23,11 @@ the node exits at startup with one error line.
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
@@ -39,13 +35,13 @@ from sensor_msgs.msg import JointState
 
 from ctr_core import RobotDescriptionError, load_robot
 from ctr_core.baseline import CONTROLLERS, JacobianController
-from ctr_core.interrupts import interrupted
 from ctr_core.joints import Representation, joints_from_named
 from ctr_core.observation import make_observation
 from ctr_core.parameters import ParameterError, choice, integer, real
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime, default_policy_path
 from ctr_core.simulation import StepLimits
 from ctr_interfaces.msg import ControllerStatus, JointDelta
+from ctr_ros_util import run_node
 
 RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -267,23 +263,7 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (ParameterError, ParameterException) as error:
-        print(f"ctr_policy_node: error: {error}", file=sys.stderr)
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C, also while starting up
-    except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
-        if not interrupted(error):
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(PolicyNode, "ctr_policy_node", args)
 
 
 if __name__ == "__main__":

@@ -11,16 +11,12 @@ received before it.
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -29,12 +25,12 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ctr_core import InvalidJointsError, RobotDescriptionError, load_robot
-from ctr_core.interrupts import interrupted
 from ctr_core.joints import JOINT_NAMES
 from ctr_core.parameters import ParameterError, integer, real, vector
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 from ctr_interfaces.msg import JointDelta
 from ctr_interfaces.srv import Reset
+from ctr_ros_util import run_node
 
 PAPER_NOISE = SensorNoise.paper()
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -260,23 +256,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (ParameterError, ParameterException) as error:
-        print(f"ctr_sim_node: error: {error}", file=sys.stderr)
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C, also while starting up
-    except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
-        if not interrupted(error):
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimNode, "ctr_sim_node", args)
 
 
 if __name__ == "__main__":

@@ -9,19 +9,15 @@ advances every ``period_s`` (default 0.2 s: 20 steps of a 100 Hz controller, as 
 
 from __future__ import annotations
 
-import sys
-
-import rclpy
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ctr_core import trajectories
 from ctr_core.parameters import ParameterError, choice, integer, real, vector
+from ctr_ros_util import run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -113,20 +109,7 @@ class TrajectoryNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrajectoryNode()
-        rclpy.spin(node)
-    except (ParameterError, ParameterException) as error:
-        print(f"ctr_trajectory_node: error: {error}", file=sys.stderr)
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C, also while starting up
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(TrajectoryNode, "ctr_trajectory_node", args)
 
 
 if __name__ == "__main__":
