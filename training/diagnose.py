@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import ctr_core
+from ctr_core.evaluation import run_episodes
 from ctr_core.runtime import PolicyRuntime
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -65,33 +66,43 @@ def critic_probe(model, env, observation: dict, action: np.ndarray,
             "next_error_of_best_q_action_mm": float(errors[np.argmax(values)])}
 
 
+class EpisodeRows:
+    """``run_episodes`` step observer that keeps one row per episode (and probes the critic
+    at a stalled episode's last state, while the env still holds it)."""
+
+    def __init__(self, env, runtime: PolicyRuntime, far_mm: float, model=None,
+                 rng: np.random.Generator | None = None) -> None:
+        self.env, self.runtime, self.far_mm, self.model = env, runtime, far_mm, model
+        self.rng = rng
+        self.rows: list[dict] = []
+        self._errors: list[float] = []
+        self._snaps = 0
+
+    def __call__(self, episode: int, observation: dict, info: dict, done: bool) -> None:
+        self._errors.append(info["error"] * 1e3)
+        self._snaps += bool(info["snapped"])
+        if not done:
+            return
+        errors = self._errors
+        row = {"episode": episode, "final_error_mm": errors[-1], "min_error_mm": min(errors),
+               "snaps": self._snaps, "success": bool(info["is_success"]),
+               "goal_mm": (self.env.goal * 1e3).round(1).tolist(),
+               "final_joints": self.env.joints.round(4).tolist()}
+        if self.model is not None and not row["success"] and errors[-1] <= self.far_mm:
+            row["critic"] = critic_probe(self.model, self.env, observation,
+                                         self.runtime.act(observation), self.rng)
+        self.rows.append(row)
+        self._errors, self._snaps = [], 0
+
+
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None) -> dict:
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, **runtime.env_kwargs())
-    base = env.unwrapped
-    rng = np.random.default_rng(seed)
-    rows = []
-    observation, info = env.reset(seed=seed)
-    for episode in range(episodes):
-        if episode > 0:
-            observation, info = env.reset()
-        errors, snaps = [], 0
-        for _ in range(150):
-            observation, _, terminated, truncated, info = env.step(runtime.act(observation))
-            errors.append(info["error"] * 1e3)
-            snaps += bool(info["snapped"])
-            if terminated or truncated:
-                break
-        row = {"episode": episode, "final_error_mm": errors[-1], "min_error_mm": min(errors),
-               "snaps": snaps, "success": bool(info["is_success"]),
-               "goal_mm": (base.goal * 1e3).round(1).tolist(),
-               "final_joints": base.joints.round(4).tolist()}
-        if model is not None and not row["success"] and errors[-1] <= far_mm:
-            row["critic"] = critic_probe(model, base, observation, runtime.act(observation),
-                                         rng)
-        rows.append(row)
+    recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed))
+    run_episodes(env, runtime.act, episodes, seed, on_step=recorder)
+    rows = recorder.rows
     far = [row for row in rows if row["final_error_mm"] > far_mm]
     stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
     summary = {

@@ -13,9 +13,12 @@ import numpy as np
 from ctr_core.observation import InputScaling
 
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
+# on_step(episode, observation, info, done): called after every step, before the next reset.
+StepObserver = Callable[[int, dict[str, np.ndarray], dict[str, Any], bool], None]
 
 
-def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int) -> dict[str, float]:
+def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
+                 on_step: StepObserver | None = None) -> dict[str, float]:
     """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
     limit) and summarise the final true errors (m) and the success rate.
 
@@ -23,6 +26,8 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int) -> dict[st
     :param act: deterministic policy on the observation dict
     :param episodes: number of episodes
     :param seed: seed of the first reset (goals and noise)
+    :param on_step: called after every step with the episode index, the new observation, the
+        step's info and whether the episode ended; the env still holds that state
     """
     errors = []
     successes = []
@@ -33,7 +38,10 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int) -> dict[st
             observation, info = env.reset()
         for step in range(1, 100_000):
             observation, _, terminated, truncated, info = env.step(act(observation))
-            if terminated or truncated:
+            done = terminated or truncated
+            if on_step is not None:
+                on_step(episode, observation, info, done)
+            if done:
                 break
         errors.append(info["error"])
         successes.append(info["is_success"])
