@@ -1,22 +1,45 @@
-"""Shared pieces of the reliability tests: random-weight policies written by the exporter's
-own writer, message helpers, process memory."""
+"""Shared pieces of the reliability tests: the running sim + policy loop, random-weight
+policies written by the exporter's own writer, message helpers, process memory."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosutil import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
-from ctr_interfaces.msg import JointDelta
+from ctr_interfaces.msg import ControllerStatus, JointDelta
 
 NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
               "-p", "tracking_noise_std:=0.0"]
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+JACOBIAN_POLICY = [executable("ctr_policy_node"), "--ros-args", "-p", "controller:=jacobian"]
+
+
+@contextlib.contextmanager
+def running_loop(policy_name: str = "policy"
+                 ) -> Iterator[tuple[NodeProcess, NodeProcess, TopicProbe]]:
+    """The noise-free sim and the jacobian policy node, both started, and a probe subscribed
+    (reliable) to /ctr/status and /ctr/joint_delta; everything stops on exit.
+
+    :param policy_name: the policy process's label in error messages
+    """
+    with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
+            NodeProcess(JACOBIAN_POLICY, name=policy_name) as policy, TopicProbe() as probe:
+        sim.wait_for("simulating", timeout=60)
+        policy.wait_for("waiting for a goal", timeout=60)
+        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
+        probe.subscribe("/ctr/joint_delta", JointDelta, RELIABLE)
+        yield sim, policy, probe
 
 
 def write_random_policy(folder: Path, *, representation: str = "egocentric",

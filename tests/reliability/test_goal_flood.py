@@ -10,15 +10,12 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from reliability_util import (NOISE_FREE, counters, cpu_seconds, goal_message, reachable_goal,
-                              rss_kib)
-from rosutil import NodeProcess, TopicProbe, executable
+from reliability_util import (RELIABLE, counters, cpu_seconds, goal_message, reachable_goal,
+                              rss_kib, running_loop)
 
-from ctr_interfaces.msg import ControllerStatus, JointDelta
+from ctr_interfaces.msg import ControllerStatus
 
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 GOAL_RATE_HZ = 1000.0
 FLOOD_S = 10.0
 BASELINE_S = 5.0
@@ -36,13 +33,7 @@ MAX_RSS_GROWTH = 0.10
 
 def test_goal_flood_keeps_rate_memory_and_latest_goal() -> None:
     centre = reachable_goal(10)
-    with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
-            NodeProcess([executable("ctr_policy_node"), "--ros-args",
-                         "-p", "controller:=jacobian"]) as policy, TopicProbe() as probe:
-        sim.wait_for("simulating", timeout=60)
-        policy.wait_for("waiting for a goal", timeout=60)
-        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
-        probe.subscribe("/ctr/joint_delta", JointDelta, RELIABLE)
+    with running_loop() as (sim, policy, probe):
         probe.subscribe("/diagnostics", DiagnosticArray, 10)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
         publisher.publish(goal_message(centre))

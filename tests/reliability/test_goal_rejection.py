@@ -10,14 +10,12 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from reliability_util import (NOISE_FREE, goal_message, position, reachable_goal,
+from reliability_util import (RELIABLE, goal_message, position, reachable_goal, running_loop,
                               wait_for_publisher)
-from rosutil import NodeProcess, TopicProbe, executable
+from rosutil import NodeProcess, TopicProbe
 
-from ctr_interfaces.msg import ControllerStatus, JointDelta
+from ctr_interfaces.msg import ControllerStatus
 
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 THROTTLE_S = 1.0  # the policy node's warnings are throttled to one a second
 
 BAD_GOALS = [
@@ -45,13 +43,7 @@ def _reject(probe: TopicProbe, policy: NodeProcess, publisher, message: PointSta
 
 
 def test_bad_goals_are_rejected_and_the_robot_stays() -> None:
-    with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
-            NodeProcess([executable("ctr_policy_node"), "--ros-args",
-                         "-p", "controller:=jacobian"]) as policy, TopicProbe() as probe:
-        sim.wait_for("simulating", timeout=60)
-        policy.wait_for("waiting for a goal", timeout=60)
-        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
-        probe.subscribe("/ctr/joint_delta", JointDelta, RELIABLE)
+    with running_loop() as (sim, policy, probe):
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
         wait_for_publisher(probe, "/ctr/joint_delta")  # so that no command could be missed

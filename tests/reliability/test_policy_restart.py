@@ -10,16 +10,12 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from reliability_util import NOISE_FREE, goal_message, position, reachable_goal
-from rosutil import NodeProcess, TopicProbe, executable
+from reliability_util import (JACOBIAN_POLICY, RELIABLE, goal_message, position, reachable_goal,
+                              running_loop)
+from rosutil import NodeProcess, TopicProbe
 
 import ctr_core
-from ctr_interfaces.msg import ControllerStatus, JointDelta
-
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-POLICY = [executable("ctr_policy_node"), "--ros-args", "-p", "controller:=jacobian"]
 
 
 def _after(nanoseconds: int):
@@ -34,12 +30,7 @@ def _now(probe: TopicProbe) -> int:
 def test_policy_node_killed_and_restarted() -> None:
     goal = reachable_goal(12)  # some 50 steps from full extension
     home = ctr_core.load_robot().forward(np.zeros(6)).position
-    with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
-            NodeProcess(POLICY, name="policy 1") as policy, TopicProbe() as probe:
-        sim.wait_for("simulating", timeout=60)
-        policy.wait_for("waiting for a goal", timeout=60)
-        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
-        probe.subscribe("/ctr/joint_delta", JointDelta, RELIABLE)
+    with running_loop(policy_name="policy 1") as (sim, policy, probe):
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
         publisher.publish(goal_message(goal))
@@ -60,7 +51,7 @@ def test_policy_node_killed_and_restarted() -> None:
         assert sim.process.poll() is None, sim.output
         assert not probe.wait_for_messages("/ctr/joint_delta", 0, condition=_after(settle))
 
-        with NodeProcess(POLICY, name="policy 2") as restarted:
+        with NodeProcess(JACOBIAN_POLICY, name="policy 2") as restarted:
             restarted.wait_for("waiting for a goal", timeout=60)
             started = _now(probe)
             # The new node subscribes volatile: give it the goal until it has taken it.
