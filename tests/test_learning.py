@@ -65,6 +65,50 @@ def test_training_writes_model_summary_eval_and_checkpoint(smoke_run: Path) -> N
     assert (smoke_run / "logs" / "progress.csv").is_file()
 
 
+def test_best_policy_is_the_lowest_mean_error_evaluation_and_loads(smoke_run: Path) -> None:
+    import csv
+
+    rows = list(csv.DictReader((smoke_run / "eval.csv").open()))
+    best = min(rows, key=lambda row: float(row["mean_error_mm"]))
+    metadata = json.loads((smoke_run / "best_policy" / "policy.json").read_text())
+    assert metadata["source"]["steps"] == int(best["step"])
+    assert metadata["source"]["evaluation"]["mean_error_mm"] == pytest.approx(
+        float(best["mean_error_mm"]))
+    runtime = PolicyRuntime.load(smoke_run / "best_policy",
+                                 robot_digest=ctr_core.load_robot().description.digest())
+    assert runtime.representation == "egocentric"
+
+
+def test_best_policy_keeper_replaces_only_a_worse_policy(smoke_run: Path,
+                                                         tmp_path: Path) -> None:
+    import shutil
+
+    from ctr_core.runtime import mlp_actions
+
+    folder = tmp_path / "run" / "best_policy"
+    shutil.copytree(smoke_run / "best_policy", folder)
+    config = load_config(smoke_run / "config.yaml")
+    keeper = train.BestPolicyKeeper(folder, config)  # a resumed run: the policy there to beat
+    before = json.loads((folder / "policy.json").read_text())["source"]
+    assert keeper.best_mean_error_mm == before["evaluation"]["mean_error_mm"]
+    runtime = PolicyRuntime.load(folder)
+    layers, scaling = runtime.layers, runtime.scaling
+    worse = {"mean_error_mm": before["evaluation"]["mean_error_mm"] + 1.0, "success_rate": 0.0}
+    keeper(10_000, worse, [(w * 0.5, b) for w, b in layers], scaling)
+    assert json.loads((folder / "policy.json").read_text())["source"] == before
+    better = {"mean_error_mm": before["evaluation"]["mean_error_mm"] - 1.0, "success_rate": 1.0}
+    halved = [(w * 0.5, b * 0.5) for w, b in layers]
+    keeper(20_000, better, halved, scaling)
+    after = PolicyRuntime.load(folder)
+    assert json.loads((folder / "policy.json").read_text())["source"]["steps"] == 20_000
+    observation = {"observation": np.zeros(10, dtype=np.float32),
+                   "achieved_goal": np.array([0.01, 0.0, 0.2], dtype=np.float32),
+                   "desired_goal": np.array([0.0, 0.0, 0.2], dtype=np.float32)}
+    np.testing.assert_allclose(after.act(observation), mlp_actions(halved, scaling, observation),
+                               atol=1e-6)
+    assert not folder.with_name("best_policy.tmp").exists()
+
+
 def test_resume_continues_from_checkpoint(smoke_run: Path, tmp_path: Path) -> None:
     import shutil
 

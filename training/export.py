@@ -131,18 +131,20 @@ def write_policy(out: Path, weights: list[tuple[np.ndarray, np.ndarray]],
     return path
 
 
-def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
-    """Export ``model_path`` into the folder ``out``; returns the metadata path."""
+def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], scaling,
+                        source: dict[str, Any]) -> dict[str, Any]:
+    """``policy.json`` of an actor trained by the run ``config``.
+
+    :param config: the run's :class:`config.TrainingConfig`
+    :param weights: [(W, b), ...] of the actor, input layer first
+    :param scaling: its :class:`ctr_core.observation.InputScaling`
+    :param source: provenance (the config and the git commit are added)
+    """
     from ctr_core import load_robot
-    from ctr_core.learning import actor_layers
     from ctr_core.observation import POLICY_INPUT_SIZE
 
-    config = load_config(config_path or find_config(model_path))
-    model = load_model(model_path, config)
-    weights, scaling = actor_layers(model)
-    robot = load_robot(config.env.get("robot_file"))
     env = config.env
-    metadata = policy_metadata(
+    return policy_metadata(
         representation=env["representation"],
         scaling=scaling.to_dict(),
         max_extension_step=env["max_extension_step"],
@@ -150,16 +152,24 @@ def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path
         substeps=int(env.get("substeps", 1)),
         widths=[POLICY_INPUT_SIZE] + [weight.shape[0] for weight, _ in weights],
         goal_tolerance=env["final_tolerance"],
-        robot=robot,
+        robot=load_robot(env.get("robot_file")),
         trained_noise=env.get("noise"),
-        source={
-            "model": str(model_path),
-            "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
-            "config": config.to_dict(),
-            "steps": int(model.num_timesteps),
-            "git_commit": git_commit(),
-        },
+        source={**source, "config": config.to_dict(), "git_commit": git_commit()},
     )
+
+
+def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
+    """Export ``model_path`` into the folder ``out``; returns the metadata path."""
+    from ctr_core.learning import actor_layers
+
+    config = load_config(config_path or find_config(model_path))
+    model = load_model(model_path, config)
+    weights, scaling = actor_layers(model)
+    metadata = run_policy_metadata(config, weights, scaling, {
+        "model": str(model_path),
+        "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+        "steps": int(model.num_timesteps),
+    })
     return write_policy(out, weights, metadata)
 
 

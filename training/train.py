@@ -4,9 +4,11 @@
         [--steps N] [--out DIR] [--resume DIR] [--seed S]
 
 Writes into ``--out`` (default ``training/runs/<config>-seed<S>``): TensorBoard and CSV logs,
-``eval.csv`` (mean error and success rate vs step), ``checkpoints/`` (model and replay buffer,
-the latest only), and at the end ``model.zip`` and ``summary.json`` (steps, wall_s,
-steps_per_s). ``--resume DIR`` continues the run in DIR from its latest checkpoint.
+``eval.csv`` (mean error and success rate vs step), ``best_policy/`` (the exported actor of
+the periodic evaluation with the lowest mean error so far, ready for ``evaluate.py`` and the
+policy node), ``checkpoints/`` (model and replay buffer, the latest only), and at the end
+``model.zip`` and ``summary.json`` (steps, wall_s, steps_per_s). ``--resume DIR`` continues the
+run in DIR from its latest checkpoint.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from config import TrainingConfig, load_config  # noqa: E402
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_BUFFER = "replay_buffer.pkl"
 CHECKPOINT_META = "meta.json"
+BEST_POLICY = "best_policy"
 
 
 def build_model(config: TrainingConfig, env, out: Path):
@@ -96,6 +99,48 @@ class Checkpointer:
             old.rmdir()
 
 
+class BestPolicyKeeper:
+    """Exports the actor of each periodic evaluation whose mean error is the lowest so far
+    into ``folder`` (a policy folder, as ``export.py`` writes), so that a run whose later
+    evaluations get worse still ships its best. The choice is made on the run's own
+    evaluation episodes (``eval`` seed), not on the Table II ones.
+
+    :param folder: the policy folder; a policy already there (a resumed run) is the one to beat
+    :param config: the run's config
+    """
+
+    def __init__(self, folder: Path, config: TrainingConfig) -> None:
+        self.folder = folder
+        self.config = config
+        self.best_mean_error_mm = float("inf")
+        from ctr_core.runtime import METADATA_FILE
+
+        metadata = folder / METADATA_FILE
+        if metadata.is_file():
+            selection = json.loads(metadata.read_text())["source"]["evaluation"]
+            self.best_mean_error_mm = float(selection["mean_error_mm"])
+
+    def __call__(self, step: int, summary: dict[str, float], layers, scaling) -> None:
+        if not summary["mean_error_mm"] < self.best_mean_error_mm:
+            return
+        from export import run_policy_metadata, write_policy
+
+        source = {"run": str(self.folder.parent), "steps": int(step),
+                  "selected_by": (f"lowest mean error of the periodic evaluations "
+                                  f"({self.config.eval['episodes']} episodes, seed "
+                                  f"{self.config.eval['seed']})"),
+                  "evaluation": dict(summary)}
+        # Written beside, then renamed: a cut-off never leaves a half-written policy.
+        staging = self.folder.with_name(self.folder.name + ".tmp")
+        write_policy(staging, layers, run_policy_metadata(self.config, layers, scaling, source))
+        if self.folder.exists():
+            for path in self.folder.iterdir():
+                path.unlink()
+            self.folder.rmdir()
+        staging.rename(self.folder)
+        self.best_mean_error_mm = float(summary["mean_error_mm"])
+
+
 def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer,
                    run_meta: dict[str, Any], started: float):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -105,7 +150,9 @@ def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer
     evaluation = ReachEvalCallback(config.eval_env_kwargs(), config.max_episode_steps,
                                    config.eval["every_steps"], config.eval["episodes"],
                                    out / "eval.csv", seed=config.eval["seed"],
-                                   background=config.eval["background"], verbose=1)
+                                   background=config.eval["background"],
+                                   on_evaluated=BestPolicyKeeper(out / BEST_POLICY, config),
+                                   verbose=1)
 
     class CheckpointCallback(BaseCallback):
         def __init__(self) -> None:

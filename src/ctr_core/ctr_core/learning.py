@@ -312,6 +312,10 @@ def actor_layers(model: DDPG) -> tuple[list[tuple[np.ndarray, np.ndarray]], Inpu
              for layer in linears], scaling)
 
 
+# on_evaluated(step, summary, layers, scaling): an evaluated actor, as its row is written.
+EvaluatedActor = Callable[[int, dict[str, float], list, InputScaling], None]
+
+
 class ReachEvalCallback(BaseCallback):
     """Periodic evaluation of the deterministic actor: mean final error and success rate vs
     training step, logged to TensorBoard/CSV and appended to ``csv_path``.
@@ -329,11 +333,13 @@ class ReachEvalCallback(BaseCallback):
     :param csv_path: where to append ``step, mean_error_mm, success_rate, ...``
     :param seed: seed of each evaluation's first reset (same goals every time)
     :param background: evaluate in a worker process (the second core) instead of in line
+    :param on_evaluated: called as each row is written, with the step, the summary and the
+        actor that was evaluated (its layers and input scaling), e.g. to keep the best one
     """
 
     def __init__(self, env_kwargs: dict[str, Any], max_episode_steps: int, every_steps: int,
                  episodes: int, csv_path: Path, seed: int = 12345, background: bool = False,
-                 verbose: int = 0) -> None:
+                 on_evaluated: EvaluatedActor | None = None, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.env_kwargs = dict(env_kwargs)
         self.max_episode_steps = int(max_episode_steps)
@@ -342,8 +348,10 @@ class ReachEvalCallback(BaseCallback):
         self.csv_path = Path(csv_path)
         self.seed = seed
         self.background = bool(background)
+        self.on_evaluated = on_evaluated
         self._next = 0
-        self._pending: list[tuple[int, BackgroundEvaluation]] = []  # oldest first
+        # (step, evaluation, (layers, scaling)), oldest first
+        self._pending: list[tuple[int, BackgroundEvaluation, tuple]] = []
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
@@ -353,8 +361,8 @@ class ReachEvalCallback(BaseCallback):
             self._next += self.every_steps
             self.evaluate()
         while self._pending and self._pending[0][1].done():
-            step, evaluation = self._pending.pop(0)
-            self._record(step, evaluation.result())
+            step, evaluation, actor = self._pending.pop(0)
+            self._record(step, evaluation.result(), actor)
         return True
 
     def _on_training_end(self) -> None:
@@ -362,12 +370,12 @@ class ReachEvalCallback(BaseCallback):
 
     def _wait_for_pending(self) -> None:
         while self._pending:
-            step, evaluation = self._pending.pop(0)
-            self._record(step, evaluation.result())
+            step, evaluation, actor = self._pending.pop(0)
+            self._record(step, evaluation.result(), actor)
 
     def close(self) -> None:
         """Stop any evaluation still running (training was cut short); its row is lost."""
-        for _, evaluation in self._pending:
+        for _, evaluation, _ in self._pending:
             evaluation.cancel()
         self._pending.clear()
 
@@ -380,13 +388,14 @@ class ReachEvalCallback(BaseCallback):
         if self.background:
             # One worker at a time: one still running when the next is due is waited for.
             self._wait_for_pending()
-            self._pending.append((self.num_timesteps, BackgroundEvaluation(*arguments)))
+            self._pending.append((self.num_timesteps, BackgroundEvaluation(*arguments),
+                                  (layers, scaling)))
             return None
         summary = evaluate_actor(*arguments)
-        self._record(self.num_timesteps, summary)
+        self._record(self.num_timesteps, summary, (layers, scaling))
         return summary
 
-    def _record(self, step: int, summary: dict[str, float]) -> None:
+    def _record(self, step: int, summary: dict[str, float], actor: tuple) -> None:
         for key in ("mean_error_mm", "success_rate", "median_error_mm"):
             self.logger.record(f"eval/{key}", summary[key])
         new_file = not self.csv_path.exists()
@@ -398,6 +407,8 @@ class ReachEvalCallback(BaseCallback):
         if self.verbose:
             print(f"eval at {step}: {summary['mean_error_mm']:.2f} mm, "
                   f"success {summary['success_rate']:.2f}")
+        if self.on_evaluated is not None:
+            self.on_evaluated(step, summary, *actor)
 
 
 def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
