@@ -19,7 +19,9 @@ def run_node(make_node: Callable[[], Node], executable: str,
     """Create the node and spin it until Ctrl-C or an external shutdown.
 
     A bad parameter at start-up is one line ``EXECUTABLE: error: ...`` on stderr and exit
-    status 2, as a command-line tool's usage error; anything else propagates.
+    status 2, as a command-line tool's usage error. An error once the context is shut down
+    (Ctrl-C or SIGTERM racing a timer callback that publishes) is part of the shutdown;
+    anything else propagates.
 
     :param make_node: the node's constructor (it reads and checks its parameters)
     :param executable: the name the error line starts with
@@ -36,7 +38,12 @@ def run_node(make_node: Callable[[], Node], executable: str,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # Ctrl-C, also while starting up
     except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
-        if not interrupted(error):
+        if not interrupted(error) and rclpy.ok():
+            raise
+    except Exception:
+        # rclpy's signal handler shuts the context down first; a callback already running
+        # then fails on its publisher ("publisher's context is invalid").
+        if rclpy.ok():
             raise
     finally:
         if node is not None:

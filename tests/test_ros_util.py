@@ -1,0 +1,46 @@
+"""``ctr_ros_util.run_node``: the nodes' shared main() ends quietly when a callback fails
+because the context was shut down under it (Ctrl-C racing a publish), and otherwise lets the
+error through."""
+
+from __future__ import annotations
+
+import pytest
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import Empty
+
+from ctr_ros_util import run_node
+
+
+class _PublishAfterShutdown(Node):
+    """What SIGINT does to a node whose timer is publishing: the context is shut down, and
+    the callback's publish then raises."""
+
+    def __init__(self) -> None:
+        super().__init__("publish_after_shutdown")
+        self.publisher = self.create_publisher(Empty, "ros_util_test", 1)
+        self.create_timer(0.01, self.callback)
+
+    def callback(self) -> None:
+        rclpy.shutdown()
+        self.publisher.publish(Empty())
+
+
+class _FailingCallback(Node):
+    def __init__(self) -> None:
+        super().__init__("failing_callback")
+        self.create_timer(0.01, self.callback)
+
+    def callback(self) -> None:
+        raise RuntimeError("a real bug")
+
+
+def test_an_error_after_shutdown_ends_the_node_quietly() -> None:
+    run_node(_PublishAfterShutdown, "test_node", args=[])
+    assert not rclpy.ok()
+
+
+def test_an_error_while_running_propagates() -> None:
+    with pytest.raises(RuntimeError, match="a real bug"):
+        run_node(_FailingCallback, "test_node", args=[])
+    assert not rclpy.ok()  # shut down on the way out all the same
