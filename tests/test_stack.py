@@ -66,10 +66,13 @@ def test_jacobian_baseline_reaches_a_goal() -> None:
 @pytest.mark.skipif(not default_policy_path("ego_decay").is_dir(),
                     reason="training/policies/ego_decay is not shipped yet")
 def test_shipped_policy_reaches_a_goal() -> None:
-    # 3 mm: the shipped ego-decay policy does not reach the 1 mm targets yet (median error
-    # 2.1 mm at 1 mm, training/results/README.md); the tolerance is also its input.
+    # The plumbing, not the figures (those are evaluate.py's): the shipped policy, loaded by
+    # the node, drives the robot to a goal it reaches in the env from full extension (goal 15:
+    # 0.19 mm after 23 steps at 3 mm; it misses some goals, success 0.842 at 1 mm, goal 12
+    # among them). 3 mm (also the policy's tolerance input) leaves margin for the ROS loop,
+    # whose measurements are not in lockstep with its commands as the env's are.
     _reach([f"policy.policy:={default_policy_path('ego_decay')}", "policy.goal_tolerance:=0.003"],
-           _reachable_goal(12), timeout=60, tolerance=3e-3)
+           _reachable_goal(15), timeout=60, tolerance=3e-3)
 
 
 def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
