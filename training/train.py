@@ -19,7 +19,7 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -81,22 +81,33 @@ class Checkpointer:
         self.every_steps = int(every_steps)
 
     def save(self, model, meta: dict[str, Any]) -> None:
-        staging = self.folder.with_name(self.folder.name + ".tmp")
-        if staging.exists():
-            for path in staging.iterdir():
-                path.unlink()
-        staging.mkdir(parents=True, exist_ok=True)
-        model.save(staging / CHECKPOINT_MODEL)
-        model.save_replay_buffer(staging / CHECKPOINT_BUFFER)
-        (staging / CHECKPOINT_META).write_text(json.dumps(meta, indent=2))
-        old = self.folder.with_name(self.folder.name + ".old")
-        if self.folder.exists():
-            self.folder.rename(old)
-        staging.rename(self.folder)
-        if old.exists():
-            for path in old.iterdir():
-                path.unlink()
-            old.rmdir()
+        def write(staging: Path) -> None:
+            model.save(staging / CHECKPOINT_MODEL)
+            model.save_replay_buffer(staging / CHECKPOINT_BUFFER)
+            (staging / CHECKPOINT_META).write_text(json.dumps(meta, indent=2))
+
+        replace_folder(self.folder, write)
+
+
+def replace_folder(folder: Path, write: Callable[[Path], None]) -> None:
+    """Fill ``folder`` anew: ``write(staging)`` fills a sibling staging folder, which then
+    takes the old folder's place (renamed aside first, removed last), so that a cut-off
+    leaves the old folder or the new one, never a half-written one.
+    """
+    staging = folder.with_name(folder.name + ".tmp")
+    if staging.exists():
+        for path in staging.iterdir():
+            path.unlink()
+    staging.mkdir(parents=True, exist_ok=True)
+    write(staging)
+    old = folder.with_name(folder.name + ".old")
+    if folder.exists():
+        folder.rename(old)
+    staging.rename(folder)
+    if old.exists():
+        for path in old.iterdir():
+            path.unlink()
+        old.rmdir()
 
 
 class BestPolicyKeeper:
@@ -130,14 +141,8 @@ class BestPolicyKeeper:
                                   f"({self.config.eval['episodes']} episodes, seed "
                                   f"{self.config.eval['seed']})"),
                   "evaluation": dict(summary)}
-        # Written beside, then renamed: a cut-off never leaves a half-written policy.
-        staging = self.folder.with_name(self.folder.name + ".tmp")
-        write_policy(staging, layers, run_policy_metadata(self.config, layers, scaling, source))
-        if self.folder.exists():
-            for path in self.folder.iterdir():
-                path.unlink()
-            self.folder.rmdir()
-        staging.rename(self.folder)
+        metadata = run_policy_metadata(self.config, layers, scaling, source)
+        replace_folder(self.folder, lambda staging: write_policy(staging, layers, metadata))
         self.best_mean_error_mm = float(summary["mean_error_mm"])
 
 
