@@ -499,3 +499,26 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     for probe in probed:
         assert probe["perturbed"] == 300 and 0 <= probe["perturbed_reaching"] <= 300
         assert probe["next_error_actor_mm"] > 0.0 and np.isfinite(probe["q_actor"])
+
+
+def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -> None:
+    import plot_curves
+
+    header = "step,episodes,mean_error_mm,error_var_mm2,median_error_mm,success_rate,"
+    run = tmp_path / "run"
+    run.mkdir()
+    # cut off after 40k, resumed from the 20k checkpoint: 40k is evaluated twice
+    (run / "eval.csv").write_text(header + "mean_episode_steps\n"
+                                  "20000,10,9.0,1.0,8.0,0.1,100\n"
+                                  "40000,10,7.0,1.0,6.0,0.2,90\n"
+                                  "40000,10,5.0,1.0,4.0,0.3,80\n"
+                                  "60000,10,3.0,1.0,2.0,0.4,70\n")
+    columns = plot_curves.read_eval(run)
+    assert columns["step"] == [20000.0, 40000.0, 60000.0]
+    assert columns["mean_error_mm"] == [9.0, 5.0, 3.0]
+    assert columns["success_rate"] == [0.1, 0.3, 0.4]
+    out = tmp_path / "curves.png"
+    assert plot_curves.main(["--runs", str(run), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (run / "eval.csv").write_text("step,mean_error_mm\n20000,not-a-number\n")
+    assert plot_curves.main(["--runs", str(run), "--out", str(tmp_path / "bad.png")]) == 2

@@ -19,7 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 
 
 def read_eval(run: Path) -> dict[str, list[float]]:
-    """Columns of ``run/eval.csv`` as floats.
+    """Columns of ``run/eval.csv`` as floats, one row per step in step order.
+
+    A resumed run evaluates again a step it had evaluated before it was cut off; the later
+    row wins, being the one the run went on from.
 
     :raises ValueError: missing or empty file
     """
@@ -31,7 +34,11 @@ def read_eval(run: Path) -> dict[str, list[float]]:
         raise ValueError(f"{path}: {error}") from None
     if not rows:
         raise ValueError(f"{path}: no evaluation rows")
-    return {key: [float(row[key]) for row in rows] for key in rows[0]}
+    try:
+        by_step = {float(row["step"]): row for row in rows}
+        return {key: [float(by_step[step][key]) for step in sorted(by_step)] for key in rows[0]}
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not an evaluation table: {error!r}") from None
 
 
 def plot(runs: list[Path], labels: list[str], title: str, out: Path) -> None:
