@@ -1,0 +1,21 @@
+# Tuned, larger: ego_decay_annealed (exploration noise shrinking with the goal tolerance)
+# with the authors' successor's network ([256, 256, 256]) and 1,000,000 steps. Why: the
+# annealed run's success stays near 0.8 from 300k to 500k with a tail of far-off episodes
+# whose smallest error is already > 14 mm (the policy heads for the wrong region; see
+# training/diagnose.py), which more capacity and more data may close; the curriculum is
+# unchanged (1 mm from 200k on).
+name: ego_decay_annealed_large
+total_steps: 1000000
+seed: 0
+env:
+  representation: egocentric
+  curriculum: decay
+  initial_tolerance: 0.020
+  final_tolerance: 0.001
+  curriculum_steps: 200000
+  substeps: 10
+algo:
+  n_envs: 2
+  net_arch: [256, 256, 256]
+  action_noise_schedule: tolerance
+  action_noise_min_scale: 0.1
