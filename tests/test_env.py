@@ -94,6 +94,40 @@ def test_reward_success_and_termination_agree() -> None:
     assert info["error"] == pytest.approx(np.linalg.norm(tight.tip - tight.goal))
 
 
+def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:
+    kwargs = dict(noise="paper", curriculum="constant", final_tolerance=0.004, substeps=2)
+    measured = CTRReachEnv(**kwargs)
+    true_tip = CTRReachEnv(reward_on_true_tip=True, **kwargs)
+    check_env(CTRReachEnv(reward_on_true_tip=True, **kwargs), skip_render_check=True)
+    scaling = InputScaling()
+    observations = [measured.reset(seed=5)[0]], [true_tip.reset(seed=5)[0]]
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        action = rng.uniform(-1.0, 1.0, 6)
+        for env, seen in zip((measured, true_tip), observations):
+            observation, reward, terminated, _, info = env.step(action)
+            seen.append(observation)
+            if env is true_tip:
+                assert true_tip.observation_space.contains(observation)
+                # The reward and the episode end are the true tip's ...
+                np.testing.assert_allclose(observation["achieved_goal"], true_tip.tip,
+                                           atol=1e-7)
+                assert info["is_success"] == (info["error"] <= 0.004) == terminated
+                assert reward == (0.0 if info["is_success"] else -1.0)
+                # ... while the offset restores the measured one.
+                offset = observation["observation"][10:13]
+                assert 0.0 < np.linalg.norm(offset) < 0.01
+                assert info["measured_error"] == pytest.approx(np.linalg.norm(
+                    observation["achieved_goal"] + offset - true_tip.goal), abs=1e-6)
+    # Same seed, same noise draws: the policy sees the same state in both envs.
+    for plain, with_offset in zip(*observations):
+        assert with_offset["observation"].shape == (13,) and plain["observation"].shape == (10,)
+        np.testing.assert_allclose(policy_input(with_offset, scaling),
+                                   policy_input(plain, scaling), atol=1e-4)
+    with pytest.raises(ValueError, match="reward_on_true_tip"):
+        CTRReachEnv(noise="paper", reward_on_true_tip="yes")
+
+
 def test_compute_reward_is_vectorised_with_per_transition_tolerance() -> None:
     env = CTRReachEnv()
     achieved = np.zeros((4, 3))

@@ -212,8 +212,58 @@ def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path
         load_config(config_path)
 
 
-def test_extractor_matches_numpy_policy_input() -> None:
-    env = gym.make(ctr_core.ENV_ID, noise="paper")
+def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
+        tmp_path: Path) -> None:
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings.update(total_steps=300, checkpoint_every=300)
+    settings["env"].update(noise="paper", reward_on_true_tip=True)
+    settings["eval"] = {"every_steps": 300, "episodes": 1}
+    config_path = tmp_path / "true_tip.yaml"
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    assert config.env_kwargs()["reward_on_true_tip"] is True
+    assert config.eval_env_kwargs()["reward_on_true_tip"] is False  # judged as a robot would
+    out = tmp_path / "run"
+    assert train.main(["--config", str(config_path), "--out", str(out), "--no-progress"]) == 0
+    model = load_model(out / "model.zip", config)
+    model.load_replay_buffer(out / "checkpoints" / "replay_buffer.pkl")
+    buffer = model.replay_buffer
+    rng = np.random.default_rng(2)
+    batch = rng.integers(0, buffer.pos, 300)
+    envs = rng.integers(0, buffer.n_envs, 300)
+    samples = buffer._get_virtual_samples(batch, envs)
+    obs = {key: value.numpy() for key, value in samples.observations.items()}
+    next_obs = {key: value.numpy() for key, value in samples.next_observations.items()}
+    offsets = obs["observation"][:, 10:13]
+    assert (np.linalg.norm(offsets, axis=1) > 0).all()  # tracking noise in every transition
+    # The reward of a relabelled goal is the true tip's, at the stored tolerance ...
+    distance = np.linalg.norm(next_obs["achieved_goal"].astype(np.float64)
+                              - next_obs["desired_goal"], axis=1)
+    tolerance = next_obs["observation"][:, TOLERANCE_INDEX]
+    np.testing.assert_array_equal(samples.rewards.numpy().ravel(),
+                                  -(distance > tolerance).astype(np.float32))
+    # ... and the error the networks see is the measured tip's, for that goal.
+    extractor = model.policy.actor.features_extractor
+    with th.no_grad():
+        features = extractor({key: th.as_tensor(value) for key, value in obs.items()}).numpy()
+    np.testing.assert_allclose(features[:, 9:12] * extractor.error_scale,
+                               obs["achieved_goal"] + offsets - obs["desired_goal"], atol=1e-7)
+    # The exported actor runs on deployment's observations (no offset).
+    export(out / "model.zip", tmp_path / "policy")
+    runtime = PolicyRuntime.load(tmp_path / "policy")
+    env = gym.make(ctr_core.ENV_ID, noise="paper", **runtime.env_kwargs())
+    action = runtime.act(env.reset(seed=0)[0])
+    assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
+    settings["env"]["reward_on_true_tip"] = "yes"
+    config_path.write_text(yaml.safe_dump(settings))
+    from config import ConfigError
+    with pytest.raises(ConfigError, match="reward_on_true_tip"):
+        load_config(config_path)
+
+
+@pytest.mark.parametrize("reward_on_true_tip", [False, True])
+def test_extractor_matches_numpy_policy_input(reward_on_true_tip: bool) -> None:
+    env = gym.make(ctr_core.ENV_ID, noise="paper", reward_on_true_tip=reward_on_true_tip)
     scaling = InputScaling(extension=0.2, error=0.005, tolerance=0.02)
     extractor = GoalErrorExtractor(env.observation_space, **GoalErrorExtractor.kwargs_for(scaling))
     observations = [env.reset(seed=seed)[0] for seed in range(8)]

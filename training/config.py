@@ -53,6 +53,9 @@ DEFAULT_ENV: dict[str, Any] = {
     "max_rotation_step": 0.0872664626,
     "substeps": 1,
     "resample_start": False,
+    # Noisy env only: reward (and HER's achieved goal) on the true tip, the policy still seeing
+    # the measured one. Off in the paper's robust run.
+    "reward_on_true_tip": False,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -93,8 +96,10 @@ class TrainingConfig:
         return dict(self.env)
 
     def eval_env_kwargs(self) -> dict[str, Any]:
-        """Evaluation at the final tolerance from the start, same noise, fresh start states."""
-        return dict(self.env, curriculum="constant", resample_start=True)
+        """Evaluation at the final tolerance from the start, same noise, fresh start states,
+        success judged on the measured tip (as ``evaluate.py`` and a robot judge it)."""
+        return dict(self.env, curriculum="constant", resample_start=True,
+                    reward_on_true_tip=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -159,7 +164,7 @@ def load_config(path: str | Path) -> TrainingConfig:
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
     for section, key in (("algo", "subprocess_envs"), ("algo", "her_terminal_on_success"),
-                         ("eval", "background")):
+                         ("env", "reward_on_true_tip"), ("eval", "background")):
         if not isinstance(getattr(config, section)[key], bool):
             raise ConfigError(f"{path}: {section}: {key} must be true or false")
     if len(config.algo["action_noise_std"]) != 6:

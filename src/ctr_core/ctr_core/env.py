@@ -53,10 +53,16 @@ class CTRReachEnv(gym.Env):
 
     The goal error of eq. 5 is formed from the two goals by
     :func:`ctr_core.observation.policy_input`, so hindsight relabelling keeps it consistent.
+    With ``reward_on_true_tip``, `achieved_goal` is the true tip and `observation` ends with
+    the measurement offset (measured - true tip, m), from which the policy input still forms
+    the error of the measured tip.
 
     ## Rewards
     Sparse (eq. 7): 0 if ``||achieved - desired|| <= delta(t)``, else -1, with ``delta(t)`` the
-    curriculum tolerance in force when the step was taken (``info["goal_tolerance"]``).
+    curriculum tolerance in force when the step was taken (``info["goal_tolerance"]``). The
+    achieved goal is the measured tip, as a robot would judge it; ``reward_on_true_tip``
+    judges the true one instead (a training signal a simulator has and the robot does not),
+    which the sensor noise then no longer blurs.
 
     ## Starting State
     Full extension at the first reset; later episodes start where the robot is, unless
@@ -64,7 +70,7 @@ class CTRReachEnv(gym.Env):
     ``{"joints": q}`` and ``{"goal": xyz}``.
 
     ## Episode End
-    Terminated when the measured tip is within the tolerance; truncated by the
+    Terminated when the achieved goal is within the tolerance; truncated by the
     ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``).
 
     ## Arguments
@@ -74,7 +80,7 @@ class CTRReachEnv(gym.Env):
     step: the number of vectorised envs, so the schedule follows the total step count),
     ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
-    ``resample_start``,
+    ``resample_start``, ``reward_on_true_tip`` (False),
     ``robot_file`` or ``robot``.
 
     ## Version History
@@ -96,6 +102,7 @@ class CTRReachEnv(gym.Env):
         max_rotation_step: float = math.radians(5.0),
         substeps: int = 1,
         resample_start: bool = False,
+        reward_on_true_tip: bool = False,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -113,13 +120,17 @@ class CTRReachEnv(gym.Env):
         self.noise = SensorNoise.from_option(noise)
         self.action_scale = self.limits.increment_bound
         self.resample_start = bool(resample_start)
+        if not isinstance(reward_on_true_tip, (bool, np.bool_)):
+            raise ValueError(f"reward_on_true_tip must be a boolean, got {reward_on_true_tip!r}")
+        self.reward_on_true_tip = bool(reward_on_true_tip)
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         # The tip never leaves the ball of tube 1's length; features are bounded likewise.
         reach = float(self.robot.lengths[0]) + 0.01
         goal_space = spaces.Box(-reach, reach, shape=(3,), dtype=np.float32)
-        feature_bound = np.array([1.0, 1.0, reach] * 3 + [1.0], dtype=np.float32)
+        feature_bound = np.array([1.0, 1.0, reach] * 3 + [1.0]
+                                 + [reach] * 3 * self.reward_on_true_tip, dtype=np.float32)
         self.observation_space = spaces.Dict({
             "observation": spaces.Box(-feature_bound, feature_bound, dtype=np.float32),
             "achieved_goal": goal_space,
@@ -128,6 +139,7 @@ class CTRReachEnv(gym.Env):
         self._sim: SimulatedRobot | None = None
         self.goal = np.zeros(3)
         self.goal_joints = np.zeros(6)
+        self._measured_tip = np.zeros(3)
 
     # Curriculum -----------------------------------------------------------------------------
 
@@ -185,19 +197,23 @@ class CTRReachEnv(gym.Env):
     def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
         self._require_state()
         joints, tip = self._sim.measure(self.np_random)
+        self._measured_tip = np.asarray(tip, dtype=float)
+        if self.reward_on_true_tip:
+            true_tip = self._sim.state.position
+            return make_observation(joints, true_tip, self.goal, tolerance, self.representation,
+                                    measurement_offset=self._measured_tip - true_tip)
         return make_observation(joints, tip, self.goal, tolerance, self.representation)
 
     def _info(self, observation: dict[str, np.ndarray], tolerance: float, snapped: bool,
               converged: bool) -> dict[str, Any]:
         info = {
             "error": float(np.linalg.norm(self._require_state().position - self.goal)),
-            "measured_error": float(np.linalg.norm(
-                observation["achieved_goal"].astype(np.float64) - self.goal)),
+            "measured_error": float(np.linalg.norm(self._measured_tip - self.goal)),
             "goal_tolerance": float(tolerance),
             "snapped": bool(snapped),
             "converged": bool(converged),
         }
-        # Success is exactly the zero reward of what the policy observed.
+        # Success is exactly the zero reward of the achieved goal (measured, or true tip).
         info["is_success"] = bool(self.compute_reward(observation["achieved_goal"],
                                                       observation["desired_goal"], info) == 0.0)
         return info

@@ -35,7 +35,8 @@ from stable_baselines3.td3.policies import MultiInputPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from ctr_core.evaluation import BackgroundEvaluation, evaluate_actor
-from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
+from ctr_core.observation import (MEASUREMENT_OFFSET, OBSERVATION_SIZE, POLICY_INPUT_SIZE,
+                                  InputScaling)
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
 
 
@@ -179,6 +180,8 @@ class GoalErrorExtractor(BaseFeaturesExtractor):
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         base = observations["observation"]
         error = observations["achieved_goal"] - observations["desired_goal"]
+        if base.shape[1] > OBSERVATION_SIZE:  # achieved is the true tip: the measured one's error
+            error = error + base[:, MEASUREMENT_OFFSET]
         return th.cat([base[:, :9] * self.feature_scale, error / self.error_scale,
                        base[:, TOLERANCE_INDEX:TOLERANCE_INDEX + 1] / self.tolerance_scale],
                       dim=1)

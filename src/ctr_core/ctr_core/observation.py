@@ -5,6 +5,11 @@ The dict keeps only what hindsight relabelling must not make stale apart: the go
 *not* stored in ``observation`` but formed from ``achieved_goal`` and ``desired_goal`` whenever
 the policy input is built, so a relabelled goal changes the error the policy sees, too. The
 tolerance in ``observation`` is the one in force when the transition was collected.
+
+A training env that rewards the *true* tip (``CTRReach-v0(reward_on_true_tip=True)``, noise on)
+stores the true tip as ``achieved_goal`` and appends the measurement offset (measured - true
+tip) to ``observation``: the error the policy sees is still that of the measured tip, for the
+stored goal and for every relabelled one alike, as in deployment, where the offset is absent.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import numpy as np
 from ctr_core.joints import Representation, joint_features
 
 OBSERVATION_SIZE = 10  # gamma_1..3 (9) and the goal tolerance
+# Optional trailing entries: measured - true tip (m), only with a true-tip reward in training.
+MEASUREMENT_OFFSET = slice(OBSERVATION_SIZE, OBSERVATION_SIZE + 3)
 POLICY_INPUT_SIZE = 13  # eq. 5: gamma_1..3 (9), achieved - desired (3), tolerance (1)
 
 
@@ -42,18 +49,24 @@ def make_observation(
     desired_goal: np.ndarray,
     tolerance: float,
     representation: Representation | str,
+    measurement_offset: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The goal-env observation dict (SI units, float32).
 
     :param joints: measured joints (beta_1..3 m, alpha_1..3 rad)
-    :param achieved_goal: measured tip position (m)
+    :param achieved_goal: measured tip position (m); the true one with ``measurement_offset``
     :param desired_goal: goal position (m)
     :param tolerance: goal tolerance in force (m)
     :param representation: joint representation of the features
+    :param measurement_offset: measured - true tip (m), appended to ``observation`` when the
+        reward is on the true tip (training only)
     """
-    observation = np.empty(OBSERVATION_SIZE, dtype=np.float32)
+    size = OBSERVATION_SIZE if measurement_offset is None else MEASUREMENT_OFFSET.stop
+    observation = np.empty(size, dtype=np.float32)
     observation[:9] = joint_features(joints, representation)
     observation[9] = tolerance
+    if measurement_offset is not None:
+        observation[MEASUREMENT_OFFSET] = measurement_offset
     return {
         "observation": observation,
         "achieved_goal": np.asarray(achieved_goal, dtype=np.float32).copy(),
@@ -62,7 +75,7 @@ def make_observation(
 
 
 def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling) -> np.ndarray:
-    """State of eq. 5, scaled: gamma (extensions / scale), (achieved - desired) / scale,
+    """State of eq. 5, scaled: gamma (extensions / scale), (measured tip - desired) / scale,
     tolerance / scale, in float64. Works on single observations and on batches (leading axes).
 
     ``ctr_core.training_utils.GoalErrorExtractor`` is the torch twin used during training; the
@@ -71,6 +84,8 @@ def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling) -> n
     base = np.asarray(observation["observation"], dtype=np.float64)
     error = (np.asarray(observation["achieved_goal"], dtype=np.float64)
              - np.asarray(observation["desired_goal"], dtype=np.float64))
+    if base.shape[-1] > OBSERVATION_SIZE:  # achieved is the true tip: the measured one's error
+        error = error + base[..., MEASUREMENT_OFFSET]
     features = base[..., :9].copy()
     features[..., 2::3] /= scaling.extension
     return np.concatenate(
