@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from ctr_core.curriculum import CurriculumKind, GoalTolerance
 from ctr_core.joints import Representation
-from ctr_core.observation import make_observation
+from ctr_core.observation import MEASUREMENT_OFFSET, make_observation
 from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
@@ -129,8 +129,8 @@ class CTRReachEnv(gym.Env):
         # The tip never leaves the ball of tube 1's length; features are bounded likewise.
         reach = float(self.robot.lengths[0]) + 0.01
         goal_space = spaces.Box(-reach, reach, shape=(3,), dtype=np.float32)
-        feature_bound = np.array([1.0, 1.0, reach] * 3 + [1.0]
-                                 + [reach] * 3 * self.reward_on_true_tip, dtype=np.float32)
+        offset_bound = [reach] * 3 if self.reward_on_true_tip else []
+        feature_bound = np.array([1.0, 1.0, reach] * 3 + [1.0] + offset_bound, dtype=np.float32)
         self.observation_space = spaces.Dict({
             "observation": spaces.Box(-feature_bound, feature_bound, dtype=np.float32),
             "achieved_goal": goal_space,
@@ -139,7 +139,6 @@ class CTRReachEnv(gym.Env):
         self._sim: SimulatedRobot | None = None
         self.goal = np.zeros(3)
         self.goal_joints = np.zeros(6)
-        self._measured_tip = np.zeros(3)
 
     # Curriculum -----------------------------------------------------------------------------
 
@@ -197,18 +196,18 @@ class CTRReachEnv(gym.Env):
     def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
         self._require_state()
         joints, tip = self._sim.measure(self.np_random)
-        self._measured_tip = np.asarray(tip, dtype=float)
+        achieved, offset = tip, None
         if self.reward_on_true_tip:
-            true_tip = self._sim.state.position
-            return make_observation(joints, true_tip, self.goal, tolerance, self.representation,
-                                    measurement_offset=self._measured_tip - true_tip)
-        return make_observation(joints, tip, self.goal, tolerance, self.representation)
+            achieved = self._sim.state.position
+            offset = np.asarray(tip, dtype=float) - achieved
+        return make_observation(joints, achieved, self.goal, tolerance, self.representation,
+                                measurement_offset=offset)
 
     def _info(self, observation: dict[str, np.ndarray], tolerance: float, snapped: bool,
               converged: bool) -> dict[str, Any]:
         info = {
             "error": float(np.linalg.norm(self._require_state().position - self.goal)),
-            "measured_error": float(np.linalg.norm(self._measured_tip - self.goal)),
+            "measured_error": float(np.linalg.norm(self._measured_tip(observation) - self.goal)),
             "goal_tolerance": float(tolerance),
             "snapped": bool(snapped),
             "converged": bool(converged),
@@ -217,6 +216,13 @@ class CTRReachEnv(gym.Env):
         info["is_success"] = bool(self.compute_reward(observation["achieved_goal"],
                                                       observation["desired_goal"], info) == 0.0)
         return info
+
+    def _measured_tip(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The tip the sensors reported, from an observation of this env."""
+        measured = observation["achieved_goal"].astype(np.float64)
+        if self.reward_on_true_tip:  # achieved is the true tip
+            measured += observation["observation"][MEASUREMENT_OFFSET]
+        return measured
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
