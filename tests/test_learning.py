@@ -192,6 +192,21 @@ def test_terminal_on_success_ends_relabelled_transitions_that_reach_their_goal(
     assert ((rewards_on == 0) & (stored == 0)).any()  # the option changes some transitions
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "training" / "configs").glob("*.yaml")),
+                         ids=lambda path: path.stem)
+def test_every_committed_config_loads_and_builds_its_env(path: Path) -> None:
+    config = load_config(path)
+    assert config.name == path.stem  # the run folder and the README commands use the stem
+    assert config.total_steps >= 500_000  # Table II length or longer
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=config.max_episode_steps,
+                   **config.env_kwargs())
+    try:
+        observation, _ = env.reset(seed=0)
+        assert env.observation_space.contains(observation)
+    finally:
+        env.close()
+
+
 def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path) -> None:
     from config import ConfigError
 
@@ -546,9 +561,30 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     assert summary["stalled"] == 3 - successes
     probed = [episode["critic"] for episode in episodes if "critic" in episode]
     assert len(probed) == summary["stalled"]
+    for episode in episodes:  # a path is never shorter than the displacement it makes
+        assert episode["end_path_mm"] >= episode["end_displacement_mm"] - 1e-9
+        assert 1 <= episode["end_steps"] <= diagnose.MOTION_WINDOW
+    assert 0 <= summary["stalled_moving"] <= summary["stalled"]
     for probe in probed:
         assert probe["perturbed"] == 300 and 0 <= probe["perturbed_reaching"] <= 300
         assert probe["next_error_actor_mm"] > 0.0 and np.isfinite(probe["q_actor"])
+
+
+def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:
+    import diagnose
+
+    # back and forth by 2 mm for 10 steps: a 20 mm path with no net displacement
+    tips = [np.array([0.0, 0.0, 100.0 + 2.0 * (step % 2)]) for step in range(11)]
+    joints = [np.array([-0.1, -0.05, 0.0, 3.1, 0.0, 0.0]),
+              np.array([-0.1, -0.0503, 0.0, -3.1, 0.0, 0.05])]  # alpha_1 wraps: 0.083 rad
+    motion = diagnose.end_motion(tips, joints)
+    assert motion["end_path_mm"] == pytest.approx(20.0)
+    assert motion["end_displacement_mm"] == pytest.approx(0.0)
+    assert motion["end_steps"] == 10
+    assert motion["last_step_max_extension_mm"] == pytest.approx(0.3)
+    assert motion["last_step_max_rotation_deg"] == pytest.approx(np.degrees(2 * np.pi - 6.2))
+    at_rest = diagnose.end_motion([tips[0], tips[0]], [joints[0], joints[0]])
+    assert at_rest["end_path_mm"] == 0.0 and at_rest["last_step_max_rotation_deg"] == 0.0
 
 
 def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -> None:

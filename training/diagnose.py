@@ -9,7 +9,10 @@ smallest error, the snaps, the goal and the final joints. The summary counts
 
 * **far** episodes (final error > ``--far-mm``), and how many of them have a goal within
   ``--low-z-mm`` of the base (the tubes retracted against eqs. 3-4);
-* **stalled** episodes (not far, not successful): the policy stops short of the goal.
+* **stalled** episodes (not far, not successful): the policy ends short of the goal, and
+  whether it is at rest there or still moving: the tip's path over the last
+  ``MOTION_WINDOW`` steps against its net displacement (an oscillation has a long path and a
+  short displacement), and the largest joint change of the last step.
 
 With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
 critic at each stalled episode's last state: Q of the actor's action against the one-step
@@ -36,6 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 PERTURBATION_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
 PERTURBATIONS_PER_STD = 60
+MOTION_WINDOW = 10  # last steps of an episode over which "still moving" is judged
+MOVING_PATH_MM = 1.0  # tip path over MOTION_WINDOW steps above which a stall is not at rest
 
 
 def critic_probe(model, env, observation: dict, action: np.ndarray,
@@ -76,23 +81,45 @@ class EpisodeRows:
         self.rng = rng
         self.rows: list[dict] = []
         self._errors: list[float] = []
+        self._tips: list[np.ndarray] = []
+        self._joints: list[np.ndarray] = []
         self._snaps = 0
 
     def __call__(self, episode: int, observation: dict, info: dict, done: bool) -> None:
         self._errors.append(info["error"] * 1e3)
         self._snaps += bool(info["snapped"])
+        # the last MOTION_WINDOW + 1 tips and the last two joint vectors are all that is used
+        self._tips = (self._tips + [np.array(observation["achieved_goal"]) * 1e3])[
+            -(MOTION_WINDOW + 1):]
+        self._joints = (self._joints + [self.env.joints.copy()])[-2:]
         if not done:
             return
         errors = self._errors
         row = {"episode": episode, "final_error_mm": errors[-1], "min_error_mm": min(errors),
                "snaps": self._snaps, "success": bool(info["is_success"]),
                "goal_mm": (self.env.goal * 1e3).round(1).tolist(),
-               "final_joints": self.env.joints.round(4).tolist()}
+               "final_joints": self.env.joints.round(4).tolist(),
+               **end_motion(self._tips, self._joints)}
         if self.model is not None and not row["success"] and errors[-1] <= self.far_mm:
             row["critic"] = critic_probe(self.model, self.env, observation,
                                          self.runtime.act(observation), self.rng)
         self.rows.append(row)
-        self._errors, self._snaps = [], 0
+        self._errors, self._tips, self._joints, self._snaps = [], [], [], 0
+
+
+def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
+    """How much the robot still moves at the end of an episode: the tip's path and net
+    displacement over its last steps (mm) and the last step's largest extension (mm) and
+    rotation (deg) change. One step gives zeros (nothing to compare with)."""
+    tips_mm = np.asarray(tips)
+    path = float(np.linalg.norm(np.diff(tips_mm, axis=0), axis=1).sum())
+    last = joints[-1] - joints[0]
+    rotation = (last[3:] + np.pi) % (2.0 * np.pi) - np.pi  # a wrap is not a turn
+    return {"end_path_mm": path,
+            "end_displacement_mm": float(np.linalg.norm(tips_mm[-1] - tips_mm[0])),
+            "end_steps": len(tips_mm) - 1,
+            "last_step_max_extension_mm": float(np.abs(last[:3]).max() * 1e3),
+            "last_step_max_rotation_deg": float(np.degrees(np.abs(rotation).max()))}
 
 
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
@@ -116,6 +143,15 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "stalled": len(stalled),
         "stalled_median_final_error_mm": float(np.median(
             [row["final_error_mm"] for row in stalled])) if stalled else None,
+        "motion_window_steps": MOTION_WINDOW,
+        "stalled_moving": sum(row["end_path_mm"] > MOVING_PATH_MM for row in stalled),
+        "moving_path_mm": MOVING_PATH_MM,
+        "stalled_median_end_path_mm": float(np.median(
+            [row["end_path_mm"] for row in stalled])) if stalled else None,
+        "stalled_median_end_displacement_mm": float(np.median(
+            [row["end_displacement_mm"] for row in stalled])) if stalled else None,
+        "far_median_end_path_mm": float(np.median(
+            [row["end_path_mm"] for row in far])) if far else None,
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:
