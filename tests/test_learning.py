@@ -565,6 +565,12 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
         assert episode["end_path_mm"] >= episode["end_displacement_mm"] - 1e-9
         assert 1 <= episode["end_steps"] <= diagnose.MOTION_WINDOW
     assert 0 <= summary["stalled_moving"] <= summary["stalled"]
+    noisy = tmp_path / "noisy.json"
+    assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--noise", "paper",
+                          "--json", str(noisy)]) == 0
+    noisy_result = json.loads(noisy.read_text())
+    assert noisy_result["summary"]["noise"] == "paper" and summary["noise"] is None
+    assert len(noisy_result["episodes"]) == 2
     for probe in probed:
         assert probe["perturbed"] == 300 and 0 <= probe["perturbed_reaching"] <= 300
         assert probe["next_error_actor_mm"] > 0.0 and np.isfinite(probe["q_actor"])

@@ -1,7 +1,7 @@
 """Where a reaching policy fails: the Table II episodes of ``evaluate.py``, one by one.
 
     .venv/bin/python training/diagnose.py --policy training/policies/ego_decay \
-        [--episodes 150] [--seed 0] [--far-mm 15] [--low-z-mm 80] \
+        [--episodes 150] [--seed 0] [--noise paper] [--far-mm 15] [--low-z-mm 80] \
         [--model MODEL.zip --config RUN/config.yaml] [--json FILE]
 
 For each episode (same goals and starts as ``evaluate.py --seed S``): the final and the
@@ -89,8 +89,7 @@ class EpisodeRows:
         self._errors.append(info["error"] * 1e3)
         self._snaps += bool(info["snapped"])
         # the last MOTION_WINDOW + 1 tips and the last two joint vectors are all that is used
-        self._tips = (self._tips + [np.array(observation["achieved_goal"]) * 1e3])[
-            -(MOTION_WINDOW + 1):]
+        self._tips = (self._tips + [self.env.tip * 1e3])[-(MOTION_WINDOW + 1):]  # true tip
         self._joints = (self._joints + [self.env.joints.copy()])[-2:]
         if not done:
             return
@@ -123,17 +122,18 @@ def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
 
 
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
-             model=None) -> dict:
+             model=None, noise: str | None = None) -> dict:
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
-    env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, **runtime.env_kwargs())
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, noise=noise,
+                   **runtime.env_kwargs())
     recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed))
     run_episodes(env, runtime.act, episodes, seed, on_step=recorder)
     rows = recorder.rows
     far = [row for row in rows if row["final_error_mm"] > far_mm]
     stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
     summary = {
-        "policy": str(policy), "episodes": episodes, "seed": seed,
+        "policy": str(policy), "episodes": episodes, "seed": seed, "noise": noise,
         "success_rate": float(np.mean([row["success"] for row in rows])),
         "far": len(far), "far_mm": far_mm,
         "far_with_low_goal": sum(row["goal_mm"][2] < low_z_mm for row in far),
@@ -172,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", type=Path, required=True, help="exported policy folder")
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", choices=["none", "paper"], default="none",
+                        help="the noise-induced env, as evaluate.py --noise")
     parser.add_argument("--far-mm", type=float, default=15.0)
     parser.add_argument("--low-z-mm", type=float, default=80.0)
     parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")
@@ -186,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         from export import find_config, load_model
 
         model = load_model(args.model, load_config(args.config or find_config(args.model)))
-    result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model)
+    result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model,
+                      None if args.noise == "none" else args.noise)
     print(json.dumps(result["summary"], indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
