@@ -1,0 +1,23 @@
+# Robust, reward on the true tip, larger: ego_decay_robust_true_reward with the authors'
+# successor's network ([256, 256, 256]) and 1,000,000 steps, as ego_decay_annealed_large is
+# to ego_decay_annealed. Why: the true-tip robust policy tracks the noisy circle at 1.237 mm
+# over five noise seeds, 0.04 mm short of the 1.2 mm target and of the non-robust policy, and
+# in 22 of 200 noisy Table II episodes it retracts the tubes against a high goal and ends
+# more than 100 mm off (training/results/README.md).
+name: ego_decay_robust_true_reward_large
+total_steps: 1000000
+seed: 0
+env:
+  representation: egocentric
+  curriculum: decay
+  initial_tolerance: 0.020
+  final_tolerance: 0.001
+  curriculum_steps: 200000
+  noise: paper
+  substeps: 10
+  reward_on_true_tip: true
+algo:
+  n_envs: 2
+  net_arch: [256, 256, 256]
+  action_noise_schedule: tolerance
+  action_noise_min_scale: 0.1
