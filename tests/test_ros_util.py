@@ -10,6 +10,7 @@ from rclpy.node import Node
 from std_msgs.msg import Empty
 
 from ctr_ros_util import run_node
+from ctr_ros_util.node_main import drop_half_built_rclpy_futures
 
 
 class _PublishAfterShutdown(Node):
@@ -44,3 +45,33 @@ def test_an_error_while_running_propagates() -> None:
     with pytest.raises(RuntimeError, match="a real bug"):
         run_node(_FailingCallback, "test_node", args=[])
     assert not rclpy.ok()  # shut down on the way out all the same
+
+
+def test_a_half_built_rclpy_task_is_not_reported_and_other_reports_are() -> None:
+    import gc
+    import sys
+
+    from rclpy.task import Task
+
+    reports = []
+    previous = sys.unraisablehook
+    sys.unraisablehook = drop_half_built_rclpy_futures(reports.append)
+    try:
+        # What a KeyboardInterrupt inside Task.__init__ leaves: no attributes at all.
+        half_built = Task.__new__(Task)
+        with pytest.raises(AttributeError):
+            half_built.__del__()  # the failure that Python would print at collection
+        del half_built
+        gc.collect()
+        assert reports == []
+
+        class Broken:
+            def __del__(self) -> None:
+                raise AttributeError("a real bug in a destructor")
+
+        broken = Broken()
+        del broken
+        gc.collect()
+        assert len(reports) == 1 and "a real bug" in str(reports[0].exc_value)
+    finally:
+        sys.unraisablehook = previous

@@ -14,6 +14,27 @@ from ctr_core.interrupts import interrupted
 from ctr_core.parameters import ParameterError
 
 
+def drop_half_built_rclpy_futures(previous: Callable) -> Callable:
+    """A ``sys.unraisablehook`` that drops one report and passes every other to ``previous``.
+
+    The one: Ctrl-C's KeyboardInterrupt can land inside ``rclpy.task.Task.__init__`` before
+    ``Future.__init__`` has set ``_exception``; the half-built task's ``__del__`` then fails
+    with an AttributeError that Python prints as "Exception ignored ... Traceback" while the
+    node shuts down normally. That is the interrupted construction, not an error of the node.
+    """
+
+    def hook(unraisable) -> None:
+        function = unraisable.object
+        if (unraisable.exc_type is AttributeError
+                and getattr(function, "__module__", None) == "rclpy.task"
+                and getattr(function, "__name__", None) == "__del__"):
+            return
+        previous(unraisable)
+
+    hook.drops_half_built_rclpy_futures = True
+    return hook
+
+
 def run_node(make_node: Callable[[], Node], executable: str,
              args: list[str] | None = None) -> None:
     """Create the node and spin it until Ctrl-C or an external shutdown.
@@ -27,6 +48,8 @@ def run_node(make_node: Callable[[], Node], executable: str,
     :param executable: the name the error line starts with
     :param args: ROS arguments (``None``: ``sys.argv``)
     """
+    if not getattr(sys.unraisablehook, "drops_half_built_rclpy_futures", False):
+        sys.unraisablehook = drop_half_built_rclpy_futures(sys.unraisablehook)
     rclpy.init(args=args)
     node = None
     try:
