@@ -90,7 +90,7 @@ class EpisodeRows:
         self._snaps += bool(info["snapped"])
         # the last MOTION_WINDOW + 1 tips and the last two joint vectors are all that is used
         self._tips = (self._tips + [self.env.tip * 1e3])[-(MOTION_WINDOW + 1):]  # true tip
-        self._joints = (self._joints + [self.env.joints.copy()])[-2:]
+        self._joints = (self._joints + [self.env.joints])[-2:]  # the property is a copy
         if not done:
             return
         errors = self._errors
@@ -121,6 +121,11 @@ def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
             "last_step_max_rotation_deg": float(np.degrees(np.abs(rotation).max()))}
 
 
+def median_of(rows: list[dict], key: str) -> float | None:
+    """The median of one field over some rows (episodes or critic probes; None for none)."""
+    return float(np.median([row[key] for row in rows])) if rows else None
+
+
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None, noise: str | None = None) -> dict:
     robot = ctr_core.load_robot()
@@ -141,27 +146,22 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "goals_low": sum(row["goal_mm"][2] < low_z_mm for row in rows),
         "far_with_snaps": sum(row["snaps"] > 0 for row in far),
         "stalled": len(stalled),
-        "stalled_median_final_error_mm": float(np.median(
-            [row["final_error_mm"] for row in stalled])) if stalled else None,
+        "stalled_median_final_error_mm": median_of(stalled, "final_error_mm"),
         "motion_window_steps": MOTION_WINDOW,
         "stalled_moving": sum(row["end_path_mm"] > MOVING_PATH_MM for row in stalled),
         "moving_path_mm": MOVING_PATH_MM,
-        "stalled_median_end_path_mm": float(np.median(
-            [row["end_path_mm"] for row in stalled])) if stalled else None,
-        "stalled_median_end_displacement_mm": float(np.median(
-            [row["end_displacement_mm"] for row in stalled])) if stalled else None,
-        "far_median_end_path_mm": float(np.median(
-            [row["end_path_mm"] for row in far])) if far else None,
+        "stalled_median_end_path_mm": median_of(stalled, "end_path_mm"),
+        "stalled_median_end_displacement_mm": median_of(stalled, "end_displacement_mm"),
+        "far_median_end_path_mm": median_of(far, "end_path_mm"),
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:
         summary["critic"] = {
             "stalled_probed": len(probed),
-            "median_q_actor": float(np.median([p["q_actor"] for p in probed])),
+            "median_q_actor": median_of(probed, "q_actor"),
             "q_floor": -1.0 / (1.0 - float(model.gamma)),
             "with_any_reaching_perturbation": sum(p["perturbed_reaching"] > 0 for p in probed),
-            "median_reaching_perturbations": float(np.median(
-                [p["perturbed_reaching"] for p in probed])),
+            "median_reaching_perturbations": median_of(probed, "perturbed_reaching"),
         }
     return {"summary": summary, "episodes": rows}
 
