@@ -13,7 +13,8 @@ import ctr_core
 from ctr_core.curriculum import GoalTolerance
 from ctr_core.env import CTRReachEnv, SensorNoise
 from ctr_core.joints import joint_features, joints_from_features, to_absolute, to_relative
-from ctr_core.observation import InputScaling, make_observation, policy_input
+from ctr_core.observation import (InputScaling, check_goal_distance_limit,
+                                  make_observation, policy_input)
 
 
 @pytest.mark.parametrize("representation", ["egocentric", "proprioceptive"])
@@ -214,6 +215,35 @@ def test_policy_input_is_eq5() -> None:
     np.testing.assert_allclose(state[2:9:3], q[:3] / 0.1, rtol=1e-6)
     np.testing.assert_allclose(state[9:12], np.array([0.01, 0.02, -0.01]) / 0.01, rtol=1e-5)
     assert state[12] == pytest.approx(0.5)
+
+
+def test_goal_distance_limit_shows_a_far_goal_at_the_limit_in_its_direction() -> None:
+    q = np.array([-0.1, -0.05, -0.01, 0.3, -1.0, 2.0])
+    scaling = InputScaling()
+    tip = np.array([0.01, 0.02, 0.2])
+    far = make_observation(q, tip, tip + [0.0, 0.3, -0.4], 0.001, "egocentric")  # 0.5 m
+    near = make_observation(q, tip, tip + [0.01, 0.0, 0.0], 0.001, "egocentric")
+    limited = policy_input(far, scaling, goal_distance_limit=0.05)
+    np.testing.assert_allclose(limited[9:12], np.array([0.0, -0.03, 0.04]) / 0.01, atol=1e-4)
+    np.testing.assert_array_equal(limited[:9], policy_input(far, scaling)[:9])
+    np.testing.assert_array_equal(policy_input(near, scaling, goal_distance_limit=0.05),
+                                  policy_input(near, scaling))
+    batch = {key: np.stack([far[key], near[key]]) for key in far}
+    np.testing.assert_allclose(policy_input(batch, scaling, goal_distance_limit=0.05),
+                               np.stack([limited, policy_input(near, scaling)]))
+    at_goal = make_observation(q, tip, tip, 0.001, "egocentric")  # no direction: no change
+    np.testing.assert_array_equal(policy_input(at_goal, scaling, goal_distance_limit=0.05),
+                                  policy_input(at_goal, scaling))
+    # With a true-tip reward the limit is on the error the policy sees: the measured tip's.
+    offset = np.array([0.0, 0.0, -0.5])
+    with_offset = make_observation(q, tip - offset, tip + [0.0, 0.3, -0.4], 0.001, "egocentric",
+                                   measurement_offset=offset)
+    np.testing.assert_allclose(policy_input(with_offset, scaling, goal_distance_limit=0.05),
+                               limited, atol=1e-4)
+    for bad in (0.0, -0.05, float("nan"), float("inf"), True, "0.05"):
+        with pytest.raises(ValueError, match="goal distance limit"):
+            check_goal_distance_limit(bad)
+    assert check_goal_distance_limit(None) is None
 
 
 # Noise ----------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT / "training"))
 import train  # noqa: E402
 from config import load_config  # noqa: E402
 from export import export, load_model  # noqa: E402
+from export import main as export_main  # noqa: E402
 
 SMOKE_CONFIG = {
     "name": "smoke",
@@ -334,6 +335,50 @@ def test_runtime_rejects_bad_policies(smoke_run: Path, tmp_path: Path) -> None:
     (folder / "policy.json").write_text("{not json")
     with pytest.raises(PolicyLoadError, match="not JSON"):
         PolicyRuntime.load(folder)
+
+
+def test_goal_distance_limit_is_exported_loaded_and_overridden(smoke_run: Path,
+                                                               tmp_path: Path) -> None:
+    import evaluate
+
+    plain, limited = tmp_path / "plain", tmp_path / "limited"
+    export(smoke_run / "model.zip", plain)
+    assert export_main([str(smoke_run / "model.zip"), "--out", str(limited),
+                        "--goal-distance-limit", "0.05"]) == 0
+    assert json.loads((limited / "policy.json").read_text())["goal_distance_limit"] == 0.05
+    assert json.loads((plain / "policy.json").read_text())["goal_distance_limit"] is None
+    assert PolicyRuntime.load(plain).goal_distance_limit is None
+    runtime = PolicyRuntime.load(limited)
+    assert runtime.goal_distance_limit == 0.05
+    # A far goal: the action is the one for the goal 5 cm along the way; a near one is as is.
+    observation, _ = gym.make(ctr_core.ENV_ID).reset(seed=3)
+    tip = observation["achieved_goal"].astype(float)
+    for goal, shown in ((tip + [0.0, 0.0, 0.2], tip + [0.0, 0.0, 0.05]),
+                        (tip + [0.0, 0.02, 0.0], tip + [0.0, 0.02, 0.0])):
+        far = {**observation, "desired_goal": goal.astype(np.float32)}
+        seen = {**observation, "desired_goal": shown.astype(np.float32)}
+        np.testing.assert_allclose(runtime.act(far), PolicyRuntime.load(plain).act(seen),
+                                   atol=1e-6)
+    # Overrides: 0 is no limit, a number replaces the policy's, a bad one is refused.
+    assert PolicyRuntime.load(limited, goal_distance_limit=0.0).goal_distance_limit is None
+    assert PolicyRuntime.load(plain, goal_distance_limit=0.02).goal_distance_limit == 0.02
+    with pytest.raises(ValueError, match="goal distance limit"):
+        PolicyRuntime.load(plain, goal_distance_limit=-0.02)
+    with pytest.raises(SystemExit):
+        export_main([str(smoke_run / "model.zip"), "--out", str(tmp_path / "bad"),
+                     "--goal-distance-limit", "-1"])
+    assert not (tmp_path / "bad").exists()
+    metadata = json.loads((limited / "policy.json").read_text())
+    (limited / "policy.json").write_text(json.dumps({**metadata, "goal_distance_limit": "far"}))
+    with pytest.raises(PolicyLoadError, match="goal distance limit"):
+        PolicyRuntime.load(limited)
+    # evaluate.py applies and records it, and refuses a negative one.
+    out = tmp_path / "figures.json"
+    assert evaluate.main(["--policy", str(plain), "--episodes", "2", "--goal-distance-limit",
+                          "0.05", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["goal_distance_limit_m"] == 0.05
+    with pytest.raises(SystemExit):
+        evaluate.main(["--policy", str(plain), "--episodes", "2", "--goal-distance-limit", "-1"])
 
 
 def test_training_envs_share_total_step_curriculum() -> None:

@@ -33,6 +33,7 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
+from ctr_core.parameters import ParameterError, real
 from ctr_core.runtime import PolicyRuntime
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -127,9 +128,11 @@ def median_of(rows: list[dict], key: str) -> float | None:
 
 
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
-             model=None, noise: str | None = None) -> dict:
+             model=None, noise: str | None = None,
+             goal_distance_limit: float | None = None) -> dict:
     robot = ctr_core.load_robot()
-    runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
+    runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
+                                 goal_distance_limit=goal_distance_limit)
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, noise=noise,
                    **runtime.env_kwargs())
     recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed))
@@ -139,6 +142,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
     stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
     summary = {
         "policy": str(policy), "episodes": episodes, "seed": seed, "noise": noise,
+        "goal_distance_limit_m": runtime.goal_distance_limit,
         "success_rate": float(np.mean([row["success"] for row in rows])),
         "far": len(far), "far_mm": far_mm,
         "far_with_low_goal": sum(row["goal_mm"][2] < low_z_mm for row in far),
@@ -178,10 +182,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--low-z-mm", type=float, default=80.0)
     parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")
     parser.add_argument("--config", type=Path, help="its run's config.yaml (with --model)")
+    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
+                        help="farthest goal the actor is shown (m; 0: no limit); default: "
+                             "the policy's own (policy.json)")
     parser.add_argument("--json", type=Path, help="write summary and episodes here")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.goal_distance_limit is not None:
+        try:
+            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
+        except ParameterError as error:
+            parser.error(str(error))
     model = None
     if args.model is not None:
         from config import load_config
@@ -189,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
 
         model = load_model(args.model, load_config(args.config or find_config(args.model)))
     result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model,
-                      None if args.noise == "none" else args.noise)
+                      None if args.noise == "none" else args.noise, args.goal_distance_limit)
     print(json.dumps(result["summary"], indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -25,21 +25,24 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
+from ctr_core.parameters import ParameterError, real
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime
 
 
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
              resample_start: bool = False, max_episode_steps: int = 150,
-             controller: str = "policy") -> dict:
+             controller: str = "policy", goal_distance_limit: float | None = None) -> dict:
     """Table II figures of ``policy`` (or of the jacobian baseline) on ``episodes`` episodes.
 
     :param policy: exported policy folder; with ``controller="jacobian"`` optional (its step
         bounds and tolerance are used if given)
     :param controller: ``policy`` or ``jacobian``
+    :param goal_distance_limit: the policy's goal distance limit (m; 0: none; None: its own)
     """
     robot = ctr_core.load_robot()
     if policy is not None:
-        runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest())
+        runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
+                                     goal_distance_limit=goal_distance_limit)
         env_kwargs = runtime.env_kwargs()
     elif controller == "policy":
         raise ValueError("the policy controller needs a policy folder")
@@ -54,7 +57,9 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     summary = run_episodes(env, act, episodes, seed)
     summary.update({"controller": controller,
                     "policy": None if policy is None else str(policy), "seed": seed,
-                    "noise": noise, "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3})
+                    "noise": noise, "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3,
+                    "goal_distance_limit_m": None if controller == "jacobian"
+                    else runtime.goal_distance_limit})
     return summary
 
 
@@ -95,16 +100,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--resample-start", action="store_true",
                         help="start each episode from uniformly sampled joints")
+    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
+                        help="farthest goal the actor is shown (m; 0: no limit); default: "
+                             "the policy's own (policy.json)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.goal_distance_limit is not None:
+        try:
+            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
+        except ParameterError as error:
+            parser.error(str(error))
     if args.controller == "policy" and args.policy is None:
         parser.error("--policy is required with --controller policy")
     try:
         summary = evaluate(args.policy, args.episodes, args.seed,
                            None if args.noise == "none" else args.noise, args.resample_start,
-                           controller=args.controller)
+                           controller=args.controller,
+                           goal_distance_limit=args.goal_distance_limit)
     except PolicyLoadError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

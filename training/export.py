@@ -1,11 +1,13 @@
 """Export the actor of a trained DDPG model for the pickle-free runtime of ctr_core.
 
     .venv/bin/python training/export.py RUN/model.zip --out training/policies/NAME \
-        [--config RUN/config.yaml]
+        [--config RUN/config.yaml] [--goal-distance-limit M]
 
 Writes ``actor.safetensors`` (the MLP weights) and ``policy.json`` (observation layout,
 representation, input scaling, action scaling, robot description digest, goal tolerance, and
-where the policy came from). ``ctr_core.runtime.PolicyRuntime`` loads the result.
+where the policy came from), and the goal distance limit the runtime applies by default
+(``--goal-distance-limit``, m; see ``ctr_core.runtime.PolicyRuntime``).
+``ctr_core.runtime.PolicyRuntime`` loads the result.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from config import load_config  # noqa: E402
+from ctr_core.observation import check_goal_distance_limit  # noqa: E402
 
 
 def find_config(model_path: Path) -> Path:
@@ -55,7 +58,8 @@ def load_model(model_path: Path, config):
 def policy_metadata(*, representation: str, scaling: dict[str, float],
                     max_extension_step: float, max_rotation_step: float, substeps: int,
                     widths: list[int], goal_tolerance: float, robot,
-                    trained_noise=None, source: dict[str, Any] | None = None) -> dict[str, Any]:
+                    trained_noise=None, source: dict[str, Any] | None = None,
+                    goal_distance_limit: float | None = None) -> dict[str, Any]:
     """The ``policy.json`` content of an exported actor.
 
     :param representation: joint representation of the observation (``egocentric`` ...)
@@ -68,6 +72,8 @@ def policy_metadata(*, representation: str, scaling: dict[str, float],
     :param robot: the :class:`ctr_core.robot.Robot` the policy was trained on
     :param trained_noise: the env's noise option during training
     :param source: where the policy came from (model, config, steps, commit)
+    :param goal_distance_limit: the farthest goal the runtime shows the actor (m; None: no
+        limit); a deployment setting, not part of training
     :return: the metadata mapping
     """
     from ctr_core.observation import POLICY_INPUT_SIZE
@@ -100,6 +106,7 @@ def policy_metadata(*, representation: str, scaling: dict[str, float],
         "network": {"n_layers": len(widths) - 1, "activation": "relu",
                     "output_activation": "tanh", "widths": list(widths)},
         "goal_tolerance": goal_tolerance,
+        "goal_distance_limit": check_goal_distance_limit(goal_distance_limit),
         "trained_noise": trained_noise,
         "robot": {"name": robot.description.name, "digest": robot.description.digest()},
         "source": source,
@@ -132,13 +139,15 @@ def write_policy(out: Path, weights: list[tuple[np.ndarray, np.ndarray]],
 
 
 def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], scaling,
-                        source: dict[str, Any]) -> dict[str, Any]:
+                        source: dict[str, Any],
+                        goal_distance_limit: float | None = None) -> dict[str, Any]:
     """``policy.json`` of an actor trained by the run ``config``.
 
     :param config: the run's :class:`config.TrainingConfig`
     :param weights: [(W, b), ...] of the actor, input layer first
     :param scaling: its :class:`ctr_core.observation.InputScaling`
     :param source: provenance (the config and the git commit are added)
+    :param goal_distance_limit: the runtime's default goal distance limit (m) or None
     """
     from ctr_core import load_robot
     from ctr_core.observation import POLICY_INPUT_SIZE
@@ -155,10 +164,12 @@ def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], sc
         robot=load_robot(env.get("robot_file")),
         trained_noise=env.get("noise"),
         source={**source, "config": config.to_dict(), "git_commit": git_commit()},
+        goal_distance_limit=goal_distance_limit,
     )
 
 
-def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path:
+def export(model_path: Path, out: Path, config_path: Path | None = None,
+           goal_distance_limit: float | None = None) -> Path:
     """Export ``model_path`` into the folder ``out``; returns the metadata path."""
     from ctr_core.learning import actor_layers
 
@@ -169,7 +180,7 @@ def export(model_path: Path, out: Path, config_path: Path | None = None) -> Path
         "model": str(model_path),
         "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
         "steps": int(model.num_timesteps),
-    })
+    }, goal_distance_limit)
     return write_policy(out, weights, metadata)
 
 
@@ -179,10 +190,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("model", type=Path, help="a trained model.zip")
     parser.add_argument("--out", type=Path, required=True, help="output policy folder")
     parser.add_argument("--config", type=Path, help="the run's config.yaml")
+    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
+                        help="farthest goal the runtime shows the actor by default (m); "
+                             "default: no limit")
     args = parser.parse_args(argv)
     if not args.model.is_file():
         parser.error(f"{args.model}: no such file")
-    path = export(args.model, args.out, args.config)
+    try:
+        check_goal_distance_limit(args.goal_distance_limit)
+    except ValueError as error:
+        parser.error(f"--goal-distance-limit: {error}")
+    path = export(args.model, args.out, args.config, args.goal_distance_limit)
     print(f"exported {args.model} -> {path.parent}")
     return 0
 

@@ -21,6 +21,7 @@ import gymnasium as gym
 import ctr_core
 from ctr_core import trajectories
 from ctr_core.evaluation import follow_path
+from ctr_core.parameters import ParameterError, real
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime
 
 
@@ -75,15 +76,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps-per-goal", type=int, default=20)
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
+                        help="farthest goal the actor is shown (m; 0: no limit); default: "
+                             "the policy's own (policy.json)")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plot", type=Path, help="PNG (default: outputs/follow_<path>.png)")
     args = parser.parse_args(argv)
+    if args.goal_distance_limit is not None:
+        try:
+            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
+        except ParameterError as error:
+            parser.error(str(error))
     try:
         points = trajectories.make_path(args.path, center=args.center, radius=args.radius,
                                         normal=args.normal, start=args.start, end=args.end,
                                         n_points=args.n_points)
         robot = ctr_core.load_robot()
-        runtime = PolicyRuntime.load(args.policy, robot_digest=robot.description.digest())
+        runtime = PolicyRuntime.load(args.policy, robot_digest=robot.description.digest(),
+                                     goal_distance_limit=args.goal_distance_limit)
     except (ValueError, PolicyLoadError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -100,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
         record = {key: value for key, value in result.items()
                   if key not in ("desired", "achieved")}
         record.update({"policy": str(args.policy), "path": args.path, "noise": args.noise,
-                       "seed": args.seed})
+                       "seed": args.seed,
+                       "goal_distance_limit_m": runtime.goal_distance_limit})
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=2) + "\n")
     return 0

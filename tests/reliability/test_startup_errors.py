@@ -81,6 +81,8 @@ BAD_STARTS = [
     ("ctr_policy_node", ["-p", "robot_file:={unknown_field}"], "unknown field(s) ['stiffnes']"),
     ("ctr_policy_node", ["-p", "policy:={good}", "-p", "representation:=joint_angles"],
      "representation must be one of"),
+    ("ctr_policy_node", ["-p", "policy:={good}", "-p", "goal_distance_limit:=-0.05"],
+     "goal_distance_limit must be >= 0"),
     # Policies.
     ("ctr_policy_node", ["-p", "policy:={missing}"], "no such directory"),
     ("ctr_policy_node", ["-p", "policy:={corrupt}"], "actor.safetensors is corrupt"),

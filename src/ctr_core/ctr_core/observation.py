@@ -74,18 +74,41 @@ def make_observation(
     }
 
 
-def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling) -> np.ndarray:
+def check_goal_distance_limit(value) -> float | None:
+    """A goal distance limit as given (m): None (no limit) or a positive finite number.
+
+    :raises ValueError: anything else
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+            or not np.isfinite(value) or value <= 0.0:
+        raise ValueError(f"goal distance limit must be a positive number of metres or none,"
+                         f" not {value!r}")
+    return float(value)
+
+
+def policy_input(observation: dict[str, np.ndarray], scaling: InputScaling,
+                 goal_distance_limit: float | None = None) -> np.ndarray:
     """State of eq. 5, scaled: gamma (extensions / scale), (measured tip - desired) / scale,
     tolerance / scale, in float64. Works on single observations and on batches (leading axes).
 
-    ``ctr_core.training_utils.GoalErrorExtractor`` is the torch twin used during training; the
-    tests check they agree.
+    With ``goal_distance_limit`` (m) a goal farther than that from the measured tip is seen at
+    that distance, in its direction: a sub-goal on the way. Why: hindsight relabelling trains
+    the actor mostly on goals a few centimetres away, and the far goals of a new task (errors of
+    30 units and more) are outside what it learnt; a limit keeps it where it did learn.
+
+    ``ctr_core.learning.GoalErrorExtractor`` is the torch twin used during training (no
+    limit); the tests check they agree.
     """
     base = np.asarray(observation["observation"], dtype=np.float64)
     error = (np.asarray(observation["achieved_goal"], dtype=np.float64)
              - np.asarray(observation["desired_goal"], dtype=np.float64))
     if base.shape[-1] > OBSERVATION_SIZE:  # achieved is the true tip: the measured one's error
         error = error + base[..., MEASUREMENT_OFFSET]
+    if goal_distance_limit is not None:
+        distance = np.linalg.norm(error, axis=-1, keepdims=True)
+        error = error * np.minimum(1.0, goal_distance_limit / np.maximum(distance, 1e-300))
     features = base[..., :9].copy()
     features[..., 2::3] /= scaling.extension
     return np.concatenate(

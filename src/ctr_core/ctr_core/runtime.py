@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from ctr_core.joints import Representation
-from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling, policy_input
+from ctr_core.observation import (POLICY_INPUT_SIZE, InputScaling, check_goal_distance_limit,
+                                  policy_input)
 from ctr_core.simulation import StepLimits
 
 FORMAT = "ctr-ddpg-actor"
@@ -29,15 +30,18 @@ DEFAULT_POLICY = "ego_decay_robust"
 
 
 def mlp_actions(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
-                observation: dict[str, np.ndarray]) -> np.ndarray:
+                observation: dict[str, np.ndarray],
+                goal_distance_limit: float | None = None) -> np.ndarray:
     """The DDPG actor in numpy: ReLU hidden layers, tanh output, on the scaled eq. 5 state.
 
     :param layers: [(W, b), ...], input first
     :param scaling: the input scaling the actor was trained with
     :param observation: goal-env observation dict (leading batch axes allowed)
+    :param goal_distance_limit: farthest goal the actor is shown (m); see
+        :func:`ctr_core.observation.policy_input`
     :return: normalised action(s) in [-1, 1]
     """
-    hidden = policy_input(observation, scaling).astype(np.float64)
+    hidden = policy_input(observation, scaling, goal_distance_limit).astype(np.float64)
     last = len(layers) - 1
     for index, (weight, bias) in enumerate(layers):
         hidden = hidden @ weight.T + bias
@@ -61,6 +65,12 @@ class PolicyLoadError(RuntimeError):
 class PolicyRuntime:
     """A loaded actor: observation dict -> normalised action in [-1, 1]^6.
 
+    ``goal_distance_limit`` (m, or None) is how far a goal the actor is shown at most; a goal
+    farther from the measured tip is shown at that distance, in its direction, so the robot
+    heads for it through goals the actor learnt. It is the policy's ``goal_distance_limit`` in
+    ``policy.json`` (absent: none) unless set; it does not change what the policy was trained
+    on.
+
     :param weights: [(W, b), ...] of the MLP, input first
     :param metadata: the exported ``policy.json`` content
     """
@@ -77,17 +87,32 @@ class PolicyRuntime:
         self.substeps = int(metadata["action"].get("substeps", 1))
         self.goal_tolerance = float(metadata["goal_tolerance"])
         self.robot_digest = str(metadata["robot"]["digest"])
+        self.goal_distance_limit = metadata.get("goal_distance_limit")
+
+    @property
+    def goal_distance_limit(self) -> float | None:
+        """The farthest goal the actor is shown (m); None: goals as they are."""
+        return self._goal_distance_limit
+
+    @goal_distance_limit.setter
+    def goal_distance_limit(self, value: float | None) -> None:
+        self._goal_distance_limit = check_goal_distance_limit(value)
 
     @classmethod
     def load(cls, path: str | Path, robot_digest: str | None = None,
-             representation: Representation | str | None = None) -> "PolicyRuntime":
+             representation: Representation | str | None = None,
+             goal_distance_limit: float | None = None) -> "PolicyRuntime":
         """Load an exported policy directory.
 
         :param path: directory with ``actor.safetensors`` and ``policy.json``
         :param robot_digest: if given, the robot description digest the policy must match
         :param representation: if given, the joint representation the policy must use
+        :param goal_distance_limit: None: the policy's own; 0: no limit; > 0: this limit (m)
         :raises PolicyLoadError: missing or corrupt files, or a mismatch
+        :raises ValueError: a negative or non-finite ``goal_distance_limit``
         """
+        if goal_distance_limit is not None and goal_distance_limit != 0.0:
+            check_goal_distance_limit(goal_distance_limit)  # before any file is read
         from safetensors import SafetensorError
         from safetensors.numpy import load_file
 
@@ -109,6 +134,10 @@ class PolicyRuntime:
                 f"policy '{folder}': format version {metadata.get('format_version')} is not"
                 f" supported (expected {FORMAT_VERSION})"
             )
+        try:
+            check_goal_distance_limit(metadata.get("goal_distance_limit"))
+        except ValueError as error:
+            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE}: {error}") from None
         try:
             tensors = load_file(str(folder / WEIGHTS_FILE))
         except FileNotFoundError:
@@ -136,6 +165,8 @@ class PolicyRuntime:
                 f"policy '{folder}' uses the {runtime.representation.value} joint"
                 f" representation, not {Representation(representation).value}"
             )
+        if goal_distance_limit is not None:
+            runtime.goal_distance_limit = goal_distance_limit or None
         return runtime
 
     def _check_shapes(self, folder: Path) -> None:
@@ -167,7 +198,7 @@ class PolicyRuntime:
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """Deterministic normalised action(s) in [-1, 1] (leading batch axes allowed)."""
-        return mlp_actions(self.layers, self.scaling, observation)
+        return mlp_actions(self.layers, self.scaling, observation, self.goal_distance_limit)
 
     @property
     def limits(self) -> StepLimits:

@@ -18,6 +18,10 @@ With ``controller:=policy`` the exported policy must have been made for this rob
 description digest) and, when the ``representation`` parameter is set (``proprioceptive`` or
 ``egocentric``; empty accepts the policy's own), for that joint representation; otherwise
 the node exits at startup with one error line.
+
+A goal farther from the measured tip than the policy's goal distance limit (``policy.json``,
+or the ``goal_distance_limit`` parameter) is shown to the actor at that distance, in its
+direction, as in ``training/evaluate.py``.
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ class PolicyNode(Node):
             ("policy", "", "exported policy directory; empty: the shipped robust ego-decay one"),
             ("representation", "", "policy: joint representation the policy must use "
              "(proprioceptive | egocentric); empty: accept the policy's"),
+            ("goal_distance_limit", "", "policy: farthest goal the actor is shown (m), a nearer "
+             "sub-goal on the way to a farther one; 0: no limit; empty: the policy's own"),
             ("goal_tolerance", 1e-3, "goal tolerance (m): success threshold and policy input"),
             ("rate_hz", 100.0, "control rate (Hz)"),
             ("robot_file", "", "robot description YAML; empty: the paper's Table I robot"),
@@ -88,9 +94,12 @@ class PolicyNode(Node):
         self.baseline: JacobianController | None = None
         if self.controller == "policy":
             path = str(value["policy"]) or str(default_policy_path())
+            limit = value["goal_distance_limit"]
+            limit = None if limit == "" else real("goal_distance_limit", limit, 0.0)
             try:
                 self.runtime = PolicyRuntime.load(path, robot_digest=robot.description.digest(),
-                                                  representation=representation)
+                                                  representation=representation,
+                                                  goal_distance_limit=limit)
             except PolicyLoadError as error:
                 raise ParameterError(str(error)) from None
             self.name = f"policy:{self.runtime.metadata.get('name', path)}"
