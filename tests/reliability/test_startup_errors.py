@@ -155,15 +155,19 @@ def test_bad_startup_exits_with_one_clear_line(index: int, outcomes: list[Outcom
     assert "Traceback" not in outcome.output
 
 
-@pytest.mark.parametrize("representation", ["''", "egocentric"])
-def test_good_random_policy_starts(representation: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("representation, limit, logged", [
+    ("''", "''", r"mm; waiting"), ("egocentric", "0.05", r", goal distance limit 50 mm; waiting")])
+def test_good_random_policy_starts(representation: str, limit: str, logged: str,
+                                   tmp_path: Path) -> None:
     """The control case: the same writer's unaltered policy starts (so each failure above is
-    the fault it names, not the writer), with the representation unset or matching."""
+    the fault it names, not the writer), with the representation unset or matching, and with
+    the policy's goal distance limit (none) or a set one."""
     policy = write_random_policy(tmp_path / "good")
     with NodeProcess([executable("ctr_policy_node"), "--ros-args", "-p", f"policy:={policy}",
-                      "-p", f"representation:={representation}"]) as node, \
+                      "-p", f"representation:={representation}",
+                      "-p", f"goal_distance_limit:={limit}"]) as node, \
             TopicProbe() as probe:
-        node.wait_for(r"controller policy:.* waiting for a goal", timeout=60)
+        node.wait_for(r"controller policy:.*" + logged + " for a goal", timeout=60)
         probe.subscribe("/ctr/status", ControllerStatus, 10)
         # Spinning (its timer publishes the idle status): Ctrl-C from here on is clean. (Between
         # the constructor and rclpy.spin it may not be: the context is shut down before the

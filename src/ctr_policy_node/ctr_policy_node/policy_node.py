@@ -140,8 +140,11 @@ class PolicyNode(Node):
         self.goal_subscription = self.create_subscription(
             PointStamped, "/ctr/goal", self.goal_callback, RELIABLE_QOS)
         self.timer = self.create_timer(1.0 / rate, self.control_callback)
-        self.get_logger().info(f"controller {self.name} at {rate:g} Hz, tolerance "
-                               f"{self.goal_tolerance * 1e3:g} mm; waiting for a goal")
+        limit = None if self.runtime is None else self.runtime.goal_distance_limit
+        self.get_logger().info(
+            f"controller {self.name} at {rate:g} Hz, tolerance {self.goal_tolerance * 1e3:g} mm"
+            + ("" if limit is None else f", goal distance limit {limit * 1e3:g} mm")
+            + "; waiting for a goal")
 
     # Inputs ----------------------------------------------------------------------------------
 
