@@ -109,7 +109,12 @@ def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
                 joints = joints_from_named(message.name, message.position)
                 assert robot.is_valid(joints, tolerance=1e-9), joints
     assert counts["/ctr/joint_delta"] == summary["commands"]
-    assert counts["/ctr/joint_states"] > 1000 and counts["/ctr/desired_path"] == 1
+    # The controller acts only on a joint state newer than its last command, so the sim sent
+    # at least as many joint states as there are commands; the recorder, best effort on that
+    # topic as the sim offers it, may miss a few. Not a rate: under load the sim publishes
+    # fewer than its 100 Hz (865 joint states in 30 s once, beside two training runs).
+    assert counts["/ctr/joint_states"] >= 0.9 * counts["/ctr/joint_delta"]
+    assert counts["/ctr/desired_path"] == 1
     # The loop ran near its rate (100 Hz) on this shared machine: a loose floor only, the
     # benchmark script measures it.
     assert summary["command_rate_hz"] > 20
