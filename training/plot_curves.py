@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 from pathlib import Path
 
@@ -41,8 +42,14 @@ def read_eval(run: Path) -> dict[str, list[float]]:
         raise ValueError(f"{path}: not an evaluation table: {error!r}") from None
 
 
+LEGEND_COLUMNS = 3
+LEGEND_ROW_INCHES = 0.3
+
+
 def plot(runs: list[Path], labels: list[str], title: str, out: Path) -> None:
-    figure, (error_axis, success_axis) = plt.subplots(1, 2, figsize=(11, 4.2))
+    legend_rows = math.ceil(len(runs) / LEGEND_COLUMNS)
+    figure, (error_axis, success_axis) = plt.subplots(
+        1, 2, figsize=(11, 4.2 + LEGEND_ROW_INCHES * legend_rows))
     for run, label in zip(runs, labels):
         columns = read_eval(run)
         steps = [step / 1e3 for step in columns["step"]]
@@ -56,9 +63,13 @@ def plot(runs: list[Path], labels: list[str], title: str, out: Path) -> None:
         axis.set_xlabel("training step (thousands)")
         axis.grid(alpha=0.3, which="both")
     error_axis.axhline(1.0, color="grey", lw=0.8, ls="--")
-    success_axis.legend()
+    # Below both plots: inside one it hides curves once there are more than a few runs.
+    handles, names = success_axis.get_legend_handles_labels()
+    figure.legend(handles, names, loc="lower center", ncol=min(len(names), LEGEND_COLUMNS),
+                  fontsize="small", frameon=False)
     figure.suptitle(title)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0.0, LEGEND_ROW_INCHES * legend_rows / figure.get_figheight(),
+                              1.0, 1.0))
     out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(out, dpi=120)
     plt.close(figure)
