@@ -535,7 +535,7 @@ def test_jacobian_baseline_reaches_a_nearby_goal_through_the_observation(
     start = robot.clip(start)
     goal_joints = robot.clip(start + np.array([-0.01, 0.005, 0.0, 0.3, 0.2, -0.2]))
     goal = robot.forward(goal_joints).position
-    act = evaluate._jacobian_policy(env.unwrapped, robot)
+    act = evaluate.jacobian_policy(env.unwrapped, robot)
     observation, _ = env.reset(seed=0, options={"joints": start, "goal": goal})
     for _ in range(60):
         observation, _, terminated, _, info = env.step(act(observation))
@@ -619,6 +619,37 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     for probe in probed:
         assert probe["perturbed"] == 300 and 0 <= probe["perturbed_reaching"] <= 300
         assert probe["next_error_actor_mm"] > 0.0 and np.isfinite(probe["q_actor"])
+
+
+def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
+                                                                 tmp_path: Path) -> None:
+    import diagnose
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)
+    plain, restarted = tmp_path / "plain.json", tmp_path / "restarted.json"
+    common = ["--policy", str(policy), "--episodes", "3", "--far-mm", "0"]  # every one is far
+    assert diagnose.main([*common, "--json", str(plain)]) == 0
+    assert diagnose.main([*common, "--restart-far", "--json", str(restarted)]) == 0
+    before = json.loads(plain.read_text())["episodes"]
+    result = json.loads(restarted.read_text())
+    # The probes run on copies: the episodes themselves are the same to the last digit.
+    assert [{k: v for k, v in row.items() if k != "restart"} for row in result["episodes"]] \
+        == before
+    probes = [row["restart"] for row in result["episodes"]]
+    assert len(probes) == 3 and "restart" not in before[0]
+    for probe in probes:
+        for name in ("jacobian", "policy"):
+            assert 1 <= probe[f"{name}_steps"] <= diagnose.RESTART_STEPS
+            assert probe[f"{name}_success"] == (probe[f"{name}_error_mm"] <= 1.0)
+            # an episode of the probe ends at success, as the env's do
+            assert probe[f"{name}_success"] or probe[f"{name}_steps"] == diagnose.RESTART_STEPS
+        assert np.all(np.array(probe["policy_mean_abs_action"])
+                      >= np.abs(probe["policy_mean_action"]) - 1e-3)
+    summary = result["summary"]["restart"]
+    assert summary["far_restarted"] == 3
+    assert summary["jacobian_reached"] == sum(p["jacobian_success"] for p in probes)
+    assert summary["policy_reached"] == sum(p["policy_success"] for p in probes)
 
 
 def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:

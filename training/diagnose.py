@@ -2,7 +2,7 @@
 
     .venv/bin/python training/diagnose.py --policy training/policies/ego_decay \
         [--episodes 150] [--seed 0] [--noise paper] [--far-mm 15] [--low-z-mm 80] \
-        [--model MODEL.zip --config RUN/config.yaml] [--json FILE]
+        [--model MODEL.zip --config RUN/config.yaml] [--restart-far] [--json FILE]
 
 For each episode (same goals and starts as ``evaluate.py --seed S``): the final and the
 smallest error, the snaps, the goal and the final joints. The summary counts
@@ -18,6 +18,14 @@ With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also pr
 critic at each stalled episode's last state: Q of the actor's action against the one-step
 outcome of 300 perturbed actions (std 0.02-0.4), i.e. whether the critic knows that the
 robot is not about to succeed and which actions would reach the goal.
+
+With ``--restart-far`` it goes on from each far episode's last state (a copy of the env: the
+same equilibrium, the same goal) for up to ``RESTART_STEPS`` more steps, once with the
+model-based jacobian baseline (``evaluate.py --controller jacobian``) and once with the
+policy: whether the goal can be reached from there at all, and whether the policy would
+reach it with more time. It also records the policy's mean action and mean |action| per
+joint over its last ``MOTION_WINDOW`` steps there (a large |action| with a mean near zero is a
+back-and-forth swing).
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ PERTURBATION_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
 PERTURBATIONS_PER_STD = 60
 MOTION_WINDOW = 10  # last steps of an episode over which "still moving" is judged
 MOVING_PATH_MM = 1.0  # tip path over MOTION_WINDOW steps above which a stall is not at rest
+RESTART_STEPS = 150  # more steps from a far episode's last state (one episode's worth)
 
 
 def critic_probe(model, env, observation: dict, action: np.ndarray,
@@ -77,9 +86,10 @@ class EpisodeRows:
     at a stalled episode's last state, while the env still holds it)."""
 
     def __init__(self, env, runtime: PolicyRuntime, far_mm: float, model=None,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, restart_robot=None) -> None:
         self.env, self.runtime, self.far_mm, self.model = env, runtime, far_mm, model
         self.rng = rng
+        self.restart_robot = restart_robot  # with a robot: restart_probe at far episodes
         self.rows: list[dict] = []
         self._errors: list[float] = []
         self._tips: list[np.ndarray] = []
@@ -103,8 +113,36 @@ class EpisodeRows:
         if self.model is not None and not row["success"] and errors[-1] <= self.far_mm:
             row["critic"] = critic_probe(self.model, self.env, observation,
                                          self.runtime.act(observation), self.rng)
+        if self.restart_robot is not None and errors[-1] > self.far_mm:
+            row["restart"] = restart_probe(self.env, self.runtime, self.restart_robot,
+                                           observation)
         self.rows.append(row)
         self._errors, self._tips, self._joints, self._snaps = [], [], [], 0
+
+
+def restart_probe(env, runtime: PolicyRuntime, robot, observation: dict) -> dict:
+    """From the env's current state (copied; the env is left as it is): the jacobian baseline's
+    and the policy's final error (mm), steps and success within ``RESTART_STEPS`` more steps
+    (ending at success, as an episode does), and the policy's mean action and mean |action|
+    per joint over its last ``MOTION_WINDOW`` steps."""
+    from evaluate import jacobian_policy
+
+    result: dict = {}
+    for name in ("jacobian", "policy"):
+        trial = copy.deepcopy(env)
+        act = jacobian_policy(trial, robot) if name == "jacobian" else runtime.act
+        current, actions = observation, []
+        for step in range(1, RESTART_STEPS + 1):
+            actions.append(act(current))
+            current, _, terminated, _, info = trial.step(actions[-1])
+            if terminated:
+                break
+        result.update({f"{name}_error_mm": float(info["error"] * 1e3), f"{name}_steps": step,
+                       f"{name}_success": bool(info["is_success"])})
+    window = np.asarray(actions[-MOTION_WINDOW:])
+    result["policy_mean_action"] = window.mean(axis=0).round(3).tolist()
+    result["policy_mean_abs_action"] = np.abs(window).mean(axis=0).round(3).tolist()
+    return result
 
 
 def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
@@ -129,13 +167,14 @@ def median_of(rows: list[dict], key: str) -> float | None:
 
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None, noise: str | None = None,
-             goal_distance_limit: float | None = None) -> dict:
+             goal_distance_limit: float | None = None, restart_far: bool = False) -> dict:
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
                                  goal_distance_limit=goal_distance_limit)
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, noise=noise,
                    **runtime.env_kwargs())
-    recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed))
+    recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed),
+                           restart_robot=robot if restart_far else None)
     run_episodes(env, runtime.act, episodes, seed, on_step=recorder)
     rows = recorder.rows
     far = [row for row in rows if row["final_error_mm"] > far_mm]
@@ -167,6 +206,19 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
             "with_any_reaching_perturbation": sum(p["perturbed_reaching"] > 0 for p in probed),
             "median_reaching_perturbations": median_of(probed, "perturbed_reaching"),
         }
+    restarted = [row["restart"] for row in far if "restart" in row]
+    if restarted:
+        summary["restart"] = {
+            "far_restarted": len(restarted), "steps": RESTART_STEPS,
+            "jacobian_reached": sum(r["jacobian_success"] for r in restarted),
+            "jacobian_median_steps": median_of(restarted, "jacobian_steps"),
+            "policy_reached": sum(r["policy_success"] for r in restarted),
+            "policy_median_final_error_mm": median_of(restarted, "policy_error_mm"),
+            "policy_median_mean_abs_action": np.median(
+                [r["policy_mean_abs_action"] for r in restarted], axis=0).round(3).tolist(),
+            "policy_median_abs_mean_action": np.median(
+                np.abs([r["policy_mean_action"] for r in restarted]), axis=0).round(3).tolist(),
+        }
     return {"summary": summary, "episodes": rows}
 
 
@@ -185,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goal-distance-limit", type=float, metavar="M",
                         help="farthest goal the actor is shown (m; 0: no limit); default: "
                              "the policy's own (policy.json)")
+    parser.add_argument("--restart-far", action="store_true",
+                        help="go on from each far episode's last state with the jacobian "
+                             "baseline and with the policy")
     parser.add_argument("--json", type=Path, help="write summary and episodes here")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -201,7 +256,8 @@ def main(argv: list[str] | None = None) -> int:
 
         model = load_model(args.model, load_config(args.config or find_config(args.model)))
     result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model,
-                      None if args.noise == "none" else args.noise, args.goal_distance_limit)
+                      None if args.noise == "none" else args.noise, args.goal_distance_limit,
+                      args.restart_far)
     print(json.dumps(result["summary"], indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -51,7 +51,7 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps, noise=noise,
                    resample_start=resample_start, robot=robot, **env_kwargs)
     if controller == "jacobian":
-        act = _jacobian_policy(env.unwrapped, robot)
+        act = jacobian_policy(env.unwrapped, robot)
     else:
         act = runtime.act
     summary = run_episodes(env, act, episodes, seed)
@@ -63,7 +63,7 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     return summary
 
 
-def _jacobian_policy(env, robot):
+def jacobian_policy(env, robot):
     """The baseline as an ``act(observation)``: it reads the measured joints and tip from the
     observation (eq. 5 is egocentric or proprioceptive; the env's representation decodes
     it) and the goal from ``desired_goal``, and returns the normalised action."""
