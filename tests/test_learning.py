@@ -622,7 +622,7 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
 
 
 def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
-                                                                 tmp_path: Path) -> None:
+                                                                tmp_path: Path) -> None:
     import diagnose
 
     policy = tmp_path / "policy"
@@ -634,8 +634,9 @@ def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
     before = json.loads(plain.read_text())["episodes"]
     result = json.loads(restarted.read_text())
     # The probes run on copies: the episodes themselves are the same to the last digit.
-    assert [{k: v for k, v in row.items() if k != "restart"} for row in result["episodes"]] \
-        == before
+    without_probes = [{key: value for key, value in row.items() if key != "restart"}
+                      for row in result["episodes"]]
+    assert without_probes == before
     probes = [row["restart"] for row in result["episodes"]]
     assert len(probes) == 3 and "restart" not in before[0]
     for probe in probes:
