@@ -41,8 +41,7 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
-from ctr_core.parameters import ParameterError, real
-from ctr_core.runtime import PolicyRuntime
+from ctr_core.runtime import PolicyRuntime, add_goal_distance_limit_option
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -234,9 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--low-z-mm", type=float, default=80.0)
     parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")
     parser.add_argument("--config", type=Path, help="its run's config.yaml (with --model)")
-    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
-                        help="farthest goal the actor is shown (m; 0: no limit); default: "
-                             "the policy's own (policy.json)")
+    add_goal_distance_limit_option(parser)
     parser.add_argument("--restart-far", action="store_true",
                         help="go on from each far episode's last state with the jacobian "
                              "baseline and with the policy")
@@ -244,11 +241,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
-    if args.goal_distance_limit is not None:
-        try:
-            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
-        except ParameterError as error:
-            parser.error(str(error))
     model = None
     if args.model is not None:
         from config import load_config

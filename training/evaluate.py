@@ -25,8 +25,8 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
-from ctr_core.parameters import ParameterError, real
-from ctr_core.runtime import PolicyLoadError, PolicyRuntime
+from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
+                              add_goal_distance_limit_option)
 
 
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
@@ -100,18 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--resample-start", action="store_true",
                         help="start each episode from uniformly sampled joints")
-    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
-                        help="farthest goal the actor is shown (m; 0: no limit); default: "
-                             "the policy's own (policy.json)")
+    add_goal_distance_limit_option(parser)
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
-    if args.goal_distance_limit is not None:
-        try:
-            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
-        except ParameterError as error:
-            parser.error(str(error))
     if args.controller == "policy" and args.policy is None:
         parser.error("--policy is required with --controller policy")
     try:

@@ -21,8 +21,8 @@ import gymnasium as gym
 import ctr_core
 from ctr_core import trajectories
 from ctr_core.evaluation import follow_path
-from ctr_core.parameters import ParameterError, real
-from ctr_core.runtime import PolicyLoadError, PolicyRuntime
+from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
+                              add_goal_distance_limit_option)
 
 
 def point(text: str) -> tuple[float, float, float]:
@@ -76,17 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps-per-goal", type=int, default=20)
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--goal-distance-limit", type=float, metavar="M",
-                        help="farthest goal the actor is shown (m; 0: no limit); default: "
-                             "the policy's own (policy.json)")
+    add_goal_distance_limit_option(parser)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plot", type=Path, help="PNG (default: outputs/follow_<path>.png)")
     args = parser.parse_args(argv)
-    if args.goal_distance_limit is not None:
-        try:
-            real("--goal-distance-limit", args.goal_distance_limit, 0.0)
-        except ParameterError as error:
-            parser.error(str(error))
     try:
         points = trajectories.make_path(args.path, center=args.center, radius=args.radius,
                                         normal=args.normal, start=args.start, end=args.end,

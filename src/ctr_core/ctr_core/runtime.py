@@ -8,6 +8,7 @@ An exported policy directory holds ``actor.safetensors`` and ``policy.json``; se
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 from pathlib import Path
@@ -18,6 +19,7 @@ import numpy as np
 from ctr_core.joints import Representation
 from ctr_core.observation import (POLICY_INPUT_SIZE, InputScaling, check_goal_distance_limit,
                                   policy_input)
+from ctr_core.parameters import ParameterError, real
 from ctr_core.simulation import StepLimits
 
 FORMAT = "ctr-ddpg-actor"
@@ -56,6 +58,22 @@ def default_policy_path(name: str = DEFAULT_POLICY) -> Path:
     if root:
         return Path(root) / name
     return Path(__file__).resolve().parents[3] / "training" / "policies" / name
+
+
+def add_goal_distance_limit_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--goal-distance-limit M`` to a script that runs a policy: the override that
+    :meth:`PolicyRuntime.load` takes (absent: the policy's own; 0: no limit); a negative or
+    non-finite value is a usage error."""
+
+    def metres(text: str) -> float:
+        try:
+            return real("M", text, 0.0)
+        except ParameterError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    parser.add_argument("--goal-distance-limit", type=metres, metavar="M",
+                        help="farthest goal the actor is shown (m; 0: no limit); default: "
+                             "the policy's own (policy.json)")
 
 
 class PolicyLoadError(RuntimeError):
