@@ -56,6 +56,9 @@ DEFAULT_ENV: dict[str, Any] = {
     # Noisy env only: reward (and HER's achieved goal) on the true tip, the policy still seeing
     # the measured one. Off in the paper's robust run.
     "reward_on_true_tip": False,
+    # False: training episodes run to their time limit, so the policy also learns to stay at
+    # the goal (under noise: not to chase it). The paper's episodes end at success.
+    "terminate_on_success": True,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -97,9 +100,10 @@ class TrainingConfig:
 
     def eval_env_kwargs(self) -> dict[str, Any]:
         """Evaluation at the final tolerance from the start, same noise, fresh start states,
-        success judged on the measured tip (as ``evaluate.py`` and a robot judge it)."""
+        success judged on the measured tip and ending the episode (as ``evaluate.py`` and a
+        robot judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
-                    reward_on_true_tip=False)
+                    reward_on_true_tip=False, terminate_on_success=True)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -164,7 +168,8 @@ def load_config(path: str | Path) -> TrainingConfig:
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
     for section, key in (("algo", "subprocess_envs"), ("algo", "her_terminal_on_success"),
-                         ("env", "reward_on_true_tip"), ("eval", "background")):
+                         ("env", "reward_on_true_tip"), ("env", "terminate_on_success"),
+                         ("eval", "background")):
         if not isinstance(getattr(config, section)[key], bool):
             raise ConfigError(f"{path}: {section}: {key} must be true or false")
     if len(config.algo["action_noise_std"]) != 6:

@@ -71,7 +71,10 @@ class CTRReachEnv(gym.Env):
 
     ## Episode End
     Terminated when the achieved goal is within the tolerance; truncated by the
-    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``).
+    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``). With
+    ``terminate_on_success=False`` an episode is only truncated: the robot must also stay at
+    the goal, which under sensor noise means not chasing the noise (a training option; the
+    paper's episodes end at success).
 
     ## Arguments
     ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
@@ -80,7 +83,7 @@ class CTRReachEnv(gym.Env):
     step: the number of vectorised envs, so the schedule follows the total step count),
     ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
-    ``resample_start``, ``reward_on_true_tip`` (False),
+    ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
     ``robot_file`` or ``robot``.
 
     ## Version History
@@ -103,6 +106,7 @@ class CTRReachEnv(gym.Env):
         substeps: int = 1,
         resample_start: bool = False,
         reward_on_true_tip: bool = False,
+        terminate_on_success: bool = True,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -123,6 +127,10 @@ class CTRReachEnv(gym.Env):
         if not isinstance(reward_on_true_tip, (bool, np.bool_)):
             raise ValueError(f"reward_on_true_tip must be a boolean, got {reward_on_true_tip!r}")
         self.reward_on_true_tip = bool(reward_on_true_tip)
+        if not isinstance(terminate_on_success, (bool, np.bool_)):
+            raise ValueError(
+                f"terminate_on_success must be a boolean, got {terminate_on_success!r}")
+        self.terminate_on_success = bool(terminate_on_success)
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
@@ -269,4 +277,5 @@ class CTRReachEnv(gym.Env):
         observation = self._observation(tolerance)
         info = self._info(observation, tolerance, snapped, converged)
         reward = 0.0 if info["is_success"] else -1.0
-        return observation, reward, info["is_success"], False, info
+        terminated = info["is_success"] and self.terminate_on_success
+        return observation, reward, terminated, False, info
