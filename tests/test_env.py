@@ -95,6 +95,21 @@ def test_reward_success_and_termination_agree() -> None:
     assert info["error"] == pytest.approx(np.linalg.norm(tight.tip - tight.goal))
 
 
+def test_without_terminate_on_success_an_episode_runs_to_its_time_limit() -> None:
+    env = gym.make(ctr_core.ENV_ID, max_episode_steps=3, curriculum="constant",
+                   final_tolerance=0.5, terminate_on_success=False)
+    env.reset(seed=0)
+    ends = []
+    for _ in range(3):
+        _, reward, terminated, truncated, info = env.step(np.zeros(6))
+        assert reward == 0.0 and info["is_success"]  # success is still rewarded ...
+        ends.append((terminated, truncated))
+    assert ends == [(False, False), (False, False), (False, True)]  # ... but ends nothing
+    for bad in ("no", 0, None):
+        with pytest.raises(ValueError, match="terminate_on_success"):
+            CTRReachEnv(terminate_on_success=bad)
+
+
 def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:
     kwargs = dict(noise="paper", curriculum="constant", final_tolerance=0.004, substeps=2)
     measured = CTRReachEnv(**kwargs)

@@ -228,6 +228,32 @@ def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path
         load_config(config_path)
 
 
+def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
+        tmp_path: Path) -> None:
+    from config import ConfigError
+
+    config_path = tmp_path / "hold.yaml"
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings["env"].update(curriculum="constant", final_tolerance=0.5,
+                           terminate_on_success=False)
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
+        "terminate_on_success"] is True  # the paper's episodes end at success
+    assert config.eval_env_kwargs()["terminate_on_success"] is True  # Table II's protocol
+    env = training_envs(config.env_kwargs(), 1, 0, 5)
+    try:
+        env.reset()
+        dones = [env.step(np.zeros((1, 6)))[2][0] for _ in range(5)]
+    finally:
+        env.close()
+    assert dones == [False] * 4 + [True]  # every step succeeds; only the time limit ends it
+    settings["env"]["terminate_on_success"] = "no"
+    config_path.write_text(yaml.safe_dump(settings))
+    with pytest.raises(ConfigError, match="terminate_on_success"):
+        load_config(config_path)
+
+
 def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
         tmp_path: Path) -> None:
     settings = copy.deepcopy(SMOKE_CONFIG)
