@@ -345,6 +345,38 @@ def test_export_round_trip(smoke_run: Path, tmp_path: Path) -> None:
     assert metadata["goal_tolerance"] == 0.001
 
 
+def test_follow_path_cli_tracks_with_the_actor_and_scales_its_actions(
+        smoke_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from ctr_core import trajectories
+    from ctr_core.evaluation import follow_path
+    from follow_path import main as follow_path_main
+
+    export(smoke_run / "model.zip", tmp_path / "policy")
+    runtime = PolicyRuntime.load(tmp_path / "policy")
+    points = trajectories.make_path("circle", n_points=4)
+    common = ["--policy", str(tmp_path / "policy"), "--path", "circle", "--n-points", "4",
+              "--steps-per-goal", "3", "--noise", "paper", "--seed", "2"]
+    results = {}
+    for scale in (1.0, 0.5):
+        out = tmp_path / f"scale{scale}.json"
+        assert follow_path_main(common + ["--action-scale", str(scale), "--json", str(out),
+                                          "--plot", str(tmp_path / "plot.png")]) == 0
+        results[scale] = json.loads(out.read_text())
+        assert results[scale]["action_scale"] == scale and results[scale]["noise"] == "paper"
+        env = gym.make(ctr_core.ENV_ID, noise="paper", **runtime.env_kwargs())
+        expected = follow_path(env, lambda o, s=scale: s * runtime.act(o), points, 3, seed=2)
+        assert results[scale]["mean_tracking_error_mm"] == pytest.approx(
+            expected["mean_tracking_error_mm"], rel=1e-12)
+    assert (results[0.5]["mean_tracking_error_mm"]
+            != results[1.0]["mean_tracking_error_mm"])  # the scale reached the actions
+    assert (tmp_path / "plot.png").stat().st_size > 0
+    for bad in ("0", "-0.5", "1.5", "nan"):
+        with pytest.raises(SystemExit) as exit_info:
+            follow_path_main(common + ["--action-scale", bad])
+        assert exit_info.value.code == 2
+        assert "--action-scale" in capsys.readouterr().err
+
+
 def test_runtime_rejects_bad_policies(smoke_run: Path, tmp_path: Path) -> None:
     folder = tmp_path / "policy"
     export(smoke_run / "model.zip", folder)

@@ -4,7 +4,10 @@ achieved.
 
     .venv/bin/python training/follow_path.py --policy training/policies/ego_decay --path circle \
         [--center 0.10,0,0.25 --radius 0.02 | --start X,Y,Z --end X,Y,Z] [--noise paper] \
-        [--json FILE] [--plot FILE.png]
+        [--json FILE] [--plot FILE.png] [--action-scale 0.5]
+
+``--action-scale`` multiplies every action of the actor: a diagnostic of how much its gain
+near the goal, rather than its reach, sets the tracking error (1: the actor as trained).
 
 Coordinates in metres in the robot base frame; the defaults are reachable by the default robot.
 """
@@ -77,9 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--seed", type=int, default=0)
     add_goal_distance_limit_option(parser)
+    parser.add_argument("--action-scale", type=float, default=1.0, metavar="F",
+                        help="multiply the actor's actions by F, 0 < F <= 1 (a diagnostic)")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plot", type=Path, help="PNG (default: outputs/follow_<path>.png)")
     args = parser.parse_args(argv)
+    if not 0.0 < args.action_scale <= 1.0:  # also rejects nan
+        parser.error(f"--action-scale must be in (0, 1], got {args.action_scale}")
     try:
         points = trajectories.make_path(args.path, center=args.center, radius=args.radius,
                                         normal=args.normal, start=args.start, end=args.end,
@@ -92,7 +99,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     env = gym.make(ctr_core.ENV_ID, noise=None if args.noise == "none" else args.noise,
                    robot=robot, **runtime.env_kwargs())
-    result = follow_path(env, runtime.act, points, args.steps_per_goal, seed=args.seed)
+
+    def act(observation):
+        return args.action_scale * runtime.act(observation)
+
+    result = follow_path(env, act, points, args.steps_per_goal, seed=args.seed)
     print(f"mean_tracking_error_mm {result['mean_tracking_error_mm']:.3f} "
           f"(max {result['max_tracking_error_mm']:.3f}, {len(points)} points, "
           f"{args.path}, noise {args.noise})")
@@ -103,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         record = {key: value for key, value in result.items()
                   if key not in ("desired", "achieved")}
         record.update({"policy": str(args.policy), "path": args.path, "noise": args.noise,
-                       "seed": args.seed,
+                       "seed": args.seed, "action_scale": args.action_scale,
                        "goal_distance_limit_m": runtime.goal_distance_limit})
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=2) + "\n")
