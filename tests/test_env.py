@@ -110,6 +110,23 @@ def test_without_terminate_on_success_an_episode_runs_to_its_time_limit() -> Non
             CTRReachEnv(terminate_on_success=bad)
 
 
+def test_success_steps_end_an_episode_after_that_many_successes_in_a_row() -> None:
+    env = CTRReachEnv(curriculum="constant", final_tolerance=0.5, success_steps=3)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(6))[2] for _ in range(3)]
+    assert ends == [False, False, True]
+    env.reset(seed=1)  # a reset starts the count again ...
+    assert not env.step(np.zeros(6))[2]
+    env.set_goal(env.tip + 0.4)  # ... and so does a new goal: a miss ...
+    _, reward, terminated, _, _ = env.step(np.zeros(6))
+    assert reward == -1.0 and not terminated
+    env.set_goal(env.tip)  # ... then three successes
+    assert [env.step(np.zeros(6))[2] for _ in range(3)] == [False, False, True]
+    for bad in (0, -2, 1.5, "3", True, None):
+        with pytest.raises(ValueError, match="success_steps"):
+            CTRReachEnv(success_steps=bad)
+
+
 def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:
     kwargs = dict(noise="paper", curriculum="constant", final_tolerance=0.004, substeps=2)
     measured = CTRReachEnv(**kwargs)

@@ -252,6 +252,14 @@ def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
     config_path.write_text(yaml.safe_dump(settings))
     with pytest.raises(ConfigError, match="terminate_on_success"):
         load_config(config_path)
+    settings["env"].update(terminate_on_success=True, success_steps=4)
+    config_path.write_text(yaml.safe_dump(settings))
+    assert load_config(config_path).eval_env_kwargs()["success_steps"] == 1
+    for bad in (0, 2.5, "4"):
+        settings["env"]["success_steps"] = bad
+        config_path.write_text(yaml.safe_dump(settings))
+        with pytest.raises(ConfigError, match="success_steps"):
+            load_config(config_path)
 
 
 def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(

@@ -59,6 +59,8 @@ DEFAULT_ENV: dict[str, Any] = {
     # False: training episodes run to their time limit, so the policy also learns to stay at
     # the goal (under noise: not to chase it). The paper's episodes end at success.
     "terminate_on_success": True,
+    # N > 1: an episode ends only after N successful steps in a row (training only).
+    "success_steps": 1,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -103,7 +105,7 @@ class TrainingConfig:
         success judged on the measured tip and ending the episode (as ``evaluate.py`` and a
         robot judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
-                    reward_on_true_tip=False, terminate_on_success=True)
+                    reward_on_true_tip=False, terminate_on_success=True, success_steps=1)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -172,6 +174,9 @@ def load_config(path: str | Path) -> TrainingConfig:
                          ("eval", "background")):
         if not isinstance(getattr(config, section)[key], bool):
             raise ConfigError(f"{path}: {section}: {key} must be true or false")
+    steps = config.env["success_steps"]
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ConfigError(f"{path}: env: success_steps must be a positive integer")
     if len(config.algo["action_noise_std"]) != 6:
         raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
     return config

@@ -71,10 +71,10 @@ class CTRReachEnv(gym.Env):
 
     ## Episode End
     Terminated when the achieved goal is within the tolerance; truncated by the
-    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``). With
-    ``terminate_on_success=False`` an episode is only truncated: the robot must also stay at
-    the goal, which under sensor noise means not chasing the noise (a training option; the
-    paper's episodes end at success).
+    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``). Training options
+    (the paper's episodes end at the first success): ``success_steps=N`` ends an episode only
+    after N successful steps in a row, and ``terminate_on_success=False`` never, so the
+    robot must also stay at the goal, which under sensor noise means not chasing the noise.
 
     ## Arguments
     ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
@@ -84,6 +84,7 @@ class CTRReachEnv(gym.Env):
     ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
     ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
+    ``success_steps`` (1),
     ``robot_file`` or ``robot``.
 
     ## Version History
@@ -107,6 +108,7 @@ class CTRReachEnv(gym.Env):
         resample_start: bool = False,
         reward_on_true_tip: bool = False,
         terminate_on_success: bool = True,
+        success_steps: int = 1,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -131,6 +133,11 @@ class CTRReachEnv(gym.Env):
             raise ValueError(
                 f"terminate_on_success must be a boolean, got {terminate_on_success!r}")
         self.terminate_on_success = bool(terminate_on_success)
+        if (isinstance(success_steps, (bool, np.bool_))
+                or not isinstance(success_steps, (int, np.integer)) or success_steps < 1):
+            raise ValueError(f"success_steps must be a positive integer, got {success_steps!r}")
+        self.success_steps = int(success_steps)
+        self._success_streak = 0
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
@@ -180,6 +187,7 @@ class CTRReachEnv(gym.Env):
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal must be 3 finite coordinates (m), got {goal!r}")
         self.goal = goal.copy()
+        self._success_streak = 0  # successes in a row count towards this goal only
 
     @property
     def joints(self) -> np.ndarray:
@@ -260,6 +268,7 @@ class CTRReachEnv(gym.Env):
             self.set_goal(options["goal"])
         else:
             self._sample_goal()
+        self._success_streak = 0
         tolerance = self.goal_tolerance
         observation = self._observation(tolerance)
         return observation, self._info(observation, tolerance, False, True)
@@ -277,5 +286,7 @@ class CTRReachEnv(gym.Env):
         observation = self._observation(tolerance)
         info = self._info(observation, tolerance, snapped, converged)
         reward = 0.0 if info["is_success"] else -1.0
-        terminated = info["is_success"] and self.terminate_on_success
+        self._success_streak = self._success_streak + 1 if info["is_success"] else 0
+        terminated = (self.terminate_on_success
+                      and self._success_streak >= self.success_steps)
         return observation, reward, terminated, False, info
