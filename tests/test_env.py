@@ -127,6 +127,38 @@ def test_success_steps_end_an_episode_after_that_many_successes_in_a_row() -> No
             CTRReachEnv(success_steps=bad)
 
 
+def test_near_goals_lie_within_their_radius_of_the_tip_and_are_off_by_default() -> None:
+    near = CTRReachEnv(curriculum="constant", final_tolerance=0.002, near_goal_fraction=1.0,
+                       near_goal_radius=1.5)
+    near.reset(seed=0)
+    distances = []
+    for _ in range(30):
+        tip = near.tip
+        near.reset()  # the next episode starts where the robot is
+        distances.append(np.linalg.norm(near.goal - tip))
+    assert max(distances) <= 1.5 * 0.002 and min(distances) < 0.5 * 0.002 < max(distances)
+    half = CTRReachEnv(near_goal_fraction=0.5)
+    half.reset(seed=1)
+    far = 0
+    for _ in range(40):
+        tip = half.tip
+        half.reset()
+        far += np.linalg.norm(half.goal - tip) > 2.0 * half.goal_tolerance
+    assert 8 <= far <= 32  # about half are workspace goals
+    # Off (the default), goals are those of the paper's env, draw for draw.
+    default, off = CTRReachEnv(), CTRReachEnv(near_goal_fraction=0.0)
+    default.reset(seed=3)
+    off.reset(seed=3)
+    for _ in range(3):
+        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
+    for bad in (-0.1, 1.5, "0.5", True, None, float("nan")):
+        with pytest.raises(ValueError, match="near_goal_fraction"):
+            CTRReachEnv(near_goal_fraction=bad)
+    for bad in (0, -1.0, float("inf"), "2"):
+        with pytest.raises(ValueError, match="near_goal_radius"):
+            CTRReachEnv(near_goal_radius=bad)
+
+
 def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:
     kwargs = dict(noise="paper", curriculum="constant", final_tolerance=0.004, substeps=2)
     measured = CTRReachEnv(**kwargs)

@@ -262,6 +262,27 @@ def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
             load_config(config_path)
 
 
+def test_config_near_goals_train_only_and_are_validated(tmp_path: Path) -> None:
+    from config import ConfigError
+
+    config_path = tmp_path / "near.yaml"
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings["env"].update(near_goal_fraction=0.5, near_goal_radius=3)
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    assert config.env_kwargs()["near_goal_fraction"] == 0.5
+    assert config.eval_env_kwargs()["near_goal_fraction"] == 0.0  # Table II's goals
+    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
+        "near_goal_fraction"] == 0.0
+    for key, bad in (("near_goal_fraction", 1.2), ("near_goal_fraction", "half"),
+                     ("near_goal_radius", 0), ("near_goal_radius", True)):
+        broken = copy.deepcopy(settings)
+        broken["env"][key] = bad
+        config_path.write_text(yaml.safe_dump(broken))
+        with pytest.raises(ConfigError, match=key):
+            load_config(config_path)
+
+
 def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
         tmp_path: Path) -> None:
     settings = copy.deepcopy(SMOKE_CONFIG)

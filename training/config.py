@@ -61,6 +61,10 @@ DEFAULT_ENV: dict[str, Any] = {
     "terminate_on_success": True,
     # N > 1: an episode ends only after N successful steps in a row (training only).
     "success_steps": 1,
+    # p > 0: that share of training episodes gets a goal within near_goal_radius tolerances of
+    # the tip, where sensor noise is as large as the error (training only).
+    "near_goal_fraction": 0.0,
+    "near_goal_radius": 2.0,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -105,7 +109,8 @@ class TrainingConfig:
         success judged on the measured tip and ending the episode (as ``evaluate.py`` and a
         robot judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
-                    reward_on_true_tip=False, terminate_on_success=True, success_steps=1)
+                    reward_on_true_tip=False, terminate_on_success=True, success_steps=1,
+                    near_goal_fraction=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -130,6 +135,10 @@ def _merge(defaults: dict[str, Any], given: Any, where: str) -> dict[str, Any]:
     merged = copy.deepcopy(defaults)
     merged.update(given)
     return merged
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def load_config(path: str | Path) -> TrainingConfig:
@@ -177,6 +186,12 @@ def load_config(path: str | Path) -> TrainingConfig:
     steps = config.env["success_steps"]
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ConfigError(f"{path}: env: success_steps must be a positive integer")
+    fraction, radius = config.env["near_goal_fraction"], config.env["near_goal_radius"]
+    if not _is_number(fraction) or not 0.0 <= fraction <= 1.0:
+        raise ConfigError(f"{path}: env: near_goal_fraction must be a number in [0, 1]")
+    if not _is_number(radius) or not 0.0 < radius < float("inf"):
+        raise ConfigError(f"{path}: env: near_goal_radius must be a positive number"
+                          " (of tolerances)")
     if len(config.algo["action_noise_std"]) != 6:
         raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
     return config

@@ -20,6 +20,18 @@ from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 __all__ = ["CTRReachEnv", "SensorNoise"]
 
 
+def _checked_number(name: str, value, low: float, high: float, low_open: bool = False) -> float:
+    """A finite real in [low, high] (or (low, high]), else a ValueError naming it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                     np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value > high or value < low or (low_open and value == low):
+        interval = f"({low}, {high}]" if low_open else f"[{low}, {high}]"
+        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
+    return value
+
+
 class CTRReachEnv(gym.Env):
     """Place the tip of a three-tube concentric tube robot at a Cartesian goal.
 
@@ -76,6 +88,14 @@ class CTRReachEnv(gym.Env):
     after N successful steps in a row, and ``terminate_on_success=False`` never, so the
     robot must also stay at the goal, which under sensor noise means not chasing the noise.
 
+    ## Goals
+    A goal is the tip of uniformly sampled valid joints. Training option
+    ``near_goal_fraction=p``: that share of episodes instead gets a goal near the true tip,
+    in a uniformly random direction at a distance uniform in [0, ``near_goal_radius`` x the
+    tolerance in force]. Under sensor noise the robot then starts about as close as the noise
+    is large, where moving the whole measured error chases the noise; the paper's episodes
+    hardly ever start there, and end at success before they could stay there.
+
     ## Arguments
     ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
     | ``"linear"`` | ``"decay"``), ``initial_tolerance`` (20 mm), ``final_tolerance`` (1 mm),
@@ -84,7 +104,7 @@ class CTRReachEnv(gym.Env):
     ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
     ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
-    ``success_steps`` (1),
+    ``success_steps`` (1), ``near_goal_fraction`` (0), ``near_goal_radius`` (2 tolerances),
     ``robot_file`` or ``robot``.
 
     ## Version History
@@ -109,6 +129,8 @@ class CTRReachEnv(gym.Env):
         reward_on_true_tip: bool = False,
         terminate_on_success: bool = True,
         success_steps: int = 1,
+        near_goal_fraction: float = 0.0,
+        near_goal_radius: float = 2.0,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -137,6 +159,10 @@ class CTRReachEnv(gym.Env):
                 or not isinstance(success_steps, (int, np.integer)) or success_steps < 1):
             raise ValueError(f"success_steps must be a positive integer, got {success_steps!r}")
         self.success_steps = int(success_steps)
+        self.near_goal_fraction = _checked_number("near_goal_fraction", near_goal_fraction,
+                                                  0.0, 1.0)
+        self.near_goal_radius = _checked_number("near_goal_radius", near_goal_radius,
+                                                0.0, math.inf, low_open=True)
         self._success_streak = 0
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
@@ -205,6 +231,15 @@ class CTRReachEnv(gym.Env):
         return self._sim.state
 
     def _sample_goal(self) -> None:
+        # Draw only when near goals are on, so that runs without them keep their goals.
+        if self.near_goal_fraction > 0.0 and self.np_random.random() < self.near_goal_fraction:
+            direction = self.np_random.normal(size=3)
+            direction /= max(float(np.linalg.norm(direction)), 1e-12)
+            distance = self.np_random.uniform(0.0, self.near_goal_radius * self.goal_tolerance)
+            state = self._require_state()
+            self.goal_joints = state.joints.copy()  # the joints the goal is near
+            self.goal = state.position + distance * direction
+            return
         result = self.robot.sample_tip(self.np_random)
         self.goal_joints = result.joints.copy()
         self.goal = result.position.copy()
