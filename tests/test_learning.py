@@ -406,6 +406,26 @@ def test_follow_path_cli_tracks_with_the_actor_and_scales_its_actions(
         assert "--action-scale" in capsys.readouterr().err
 
 
+def test_exploration_noise_cli_measures_a_larger_tip_move_for_more_noise(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from exploration_noise import main as exploration_noise_main
+
+    config = str(ROOT / "training" / "configs" / "ego_decay_annealed.yaml")
+    out = tmp_path / "moves.json"
+    assert exploration_noise_main(["--config", config, "--scales", "0.4", "0.04",
+                                   "--samples", "12", "--json", str(out)]) == 0
+    large, small = json.loads(out.read_text())["results"]
+    assert (large["scale"], small["scale"]) == (0.4, 0.04)
+    for group in ("extension", "rotation", "all"):
+        assert large[group]["moves"] > 6 and small[group]["moves"] > 6
+        assert large[group]["median_mm"] > 3 * small[group]["median_mm"] > 0.0
+    assert "scale 0.4: extension median" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_info:
+        exploration_noise_main(["--config", config, "--scales", "1.5"])
+    assert exit_info.value.code == 2
+    assert exploration_noise_main(["--config", str(tmp_path / "missing.yaml")]) == 2
+
+
 def test_runtime_rejects_bad_policies(smoke_run: Path, tmp_path: Path) -> None:
     folder = tmp_path / "policy"
     export(smoke_run / "model.zip", folder)
