@@ -394,8 +394,10 @@ def test_follow_path_cli_tracks_with_the_actor_and_scales_its_actions(
         assert results[scale]["action_scale"] == scale and results[scale]["noise"] == "paper"
         env = gym.make(ctr_core.ENV_ID, noise="paper", **runtime.env_kwargs())
         expected = follow_path(env, lambda o, s=scale: s * runtime.act(o), points, 3, seed=2)
-        assert results[scale]["mean_tracking_error_mm"] == pytest.approx(
-            expected["mean_tracking_error_mm"], rel=1e-12)
+        for key in ("mean_tracking_error_mm", "median_tracking_error_mm"):
+            assert results[scale][key] == pytest.approx(expected[key], rel=1e-12)
+        assert 0.0 < results[scale]["median_tracking_error_mm"] <= results[scale][
+            "max_tracking_error_mm"]
     assert (results[0.5]["mean_tracking_error_mm"]
             != results[1.0]["mean_tracking_error_mm"])  # the scale reached the actions
     assert (tmp_path / "plot.png").stat().st_size > 0

@@ -70,7 +70,8 @@ def follow_path(env: gym.Env, act: Policy, points: np.ndarray, steps_per_goal: i
     :param act: deterministic policy on the observation dict
     :param points: (N, 3) goals (m)
     :return: ``mean_tracking_error_mm``, ``max_tracking_error_mm``,
-        ``mean_step_error_mm`` (every step), and the desired/achieved arrays (m)
+        ``median_tracking_error_mm``, ``mean_step_error_mm`` (every step), and the
+        desired/achieved arrays (m)
     """
     base = env.unwrapped
     points = np.asarray(points, dtype=float)
@@ -96,6 +97,7 @@ def follow_path(env: gym.Env, act: Policy, points: np.ndarray, steps_per_goal: i
         "steps_per_goal": int(steps_per_goal),
         "mean_tracking_error_mm": float(segment_mm.mean()),
         "max_tracking_error_mm": float(segment_mm.max()),
+        "median_tracking_error_mm": float(np.median(segment_mm)),
         "mean_step_error_mm": float(np.mean(step_errors[approach_steps:]) * 1e3),
         "desired": points,
         "achieved": np.array(achieved),
