@@ -13,6 +13,7 @@ from gymnasium import spaces
 from ctr_core.curriculum import CurriculumKind, GoalTolerance
 from ctr_core.joints import Representation
 from ctr_core.observation import MEASUREMENT_OFFSET, make_observation
+from ctr_core.parameters import real
 from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
@@ -20,16 +21,14 @@ from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 __all__ = ["CTRReachEnv", "SensorNoise"]
 
 
-def _checked_number(name: str, value, low: float, high: float, low_open: bool = False) -> float:
-    """A finite real in [low, high] (or (low, high]), else a ValueError naming it."""
+def _checked_number(name: str, value, minimum: float, strict: bool = False,
+                    maximum: float | None = None) -> float:
+    """:func:`ctr_core.parameters.real` for a keyword argument: a number type only (no
+    strings), finite, in range; else a ValueError naming it."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
                                                                      np.floating)):
         raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value > high or value < low or (low_open and value == low):
-        interval = f"({low}, {high}]" if low_open else f"[{low}, {high}]"
-        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
-    return value
+    return real(name, value, minimum, strict, maximum)
 
 
 class CTRReachEnv(gym.Env):
@@ -160,9 +159,9 @@ class CTRReachEnv(gym.Env):
             raise ValueError(f"success_steps must be a positive integer, got {success_steps!r}")
         self.success_steps = int(success_steps)
         self.near_goal_fraction = _checked_number("near_goal_fraction", near_goal_fraction,
-                                                  0.0, 1.0)
-        self.near_goal_radius = _checked_number("near_goal_radius", near_goal_radius,
-                                                0.0, math.inf, low_open=True)
+                                                  0.0, maximum=1.0)
+        self.near_goal_radius = _checked_number("near_goal_radius", near_goal_radius, 0.0,
+                                                strict=True)
         self._success_streak = 0
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0

@@ -13,8 +13,9 @@ class ParameterError(ValueError):
     """A setting has a value the program cannot run with; the message names it."""
 
 
-def real(name: str, value: Any, minimum: float | None = None, strict: bool = False) -> float:
-    """A finite number, >= ``minimum`` (> when ``strict``).
+def real(name: str, value: Any, minimum: float | None = None, strict: bool = False,
+         maximum: float | None = None) -> float:
+    """A finite number, >= ``minimum`` (> when ``strict``) and <= ``maximum``.
 
     :raises ParameterError: not a finite number, or out of range
     """
@@ -29,6 +30,8 @@ def real(name: str, value: Any, minimum: float | None = None, strict: bool = Fal
     if minimum is not None and (number < minimum or (strict and number == minimum)):
         relation = ">" if strict else ">="
         raise ParameterError(f"{name} must be {relation} {minimum:g}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise ParameterError(f"{name} must be <= {maximum:g}, got {value!r}")
     return number
 
 
