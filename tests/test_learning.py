@@ -126,6 +126,67 @@ def test_resume_continues_from_checkpoint(smoke_run: Path, tmp_path: Path) -> No
                     "--no-progress"])
 
 
+def test_init_from_fine_tunes_from_the_source_networks_and_buffer(smoke_run: Path,
+                                                                  tmp_path: Path) -> None:
+    from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file
+
+    fine = copy.deepcopy(SMOKE_CONFIG)
+    fine.update(name="fine", total_steps=100, checkpoint_every=100, fine_tunes="smoke")
+    # No gradient step before the end: the networks must be the source's, unchanged.
+    fine["env"]["curriculum"] = "constant"
+    fine["algo"].update(learning_rate=1.0e-4, learning_starts=10_000)
+    path = tmp_path / "fine.yaml"
+    path.write_text(yaml.safe_dump(fine))
+    out = tmp_path / "fine"
+    assert train.main(["--config", str(path), "--init-from", str(smoke_run), "--init-buffer",
+                       "--out", str(out), "--no-progress"]) == 0
+    _, source_params, _ = load_from_zip_file(smoke_run / "checkpoints" / "model.zip")
+    _, params, _ = load_from_zip_file(out / "model.zip")
+    for name, tensor in source_params["policy"].items():
+        assert th.equal(tensor, params["policy"][name]), name
+    origin = json.loads((out / "init_from.json").read_text())
+    assert origin["steps"] == 600 and origin["replay_buffer"] and origin["seed"] == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 100 and summary["init_from"] == origin
+    source_buffer = load_from_pkl(smoke_run / "checkpoints" / "replay_buffer.pkl")
+    buffer = load_from_pkl(out / "checkpoints" / "replay_buffer.pkl")
+    # The source's transitions, then the new ones (100 steps over 2 envs; loading ends the
+    # source's last, unfinished episode, so a row or so of it may be rewritten).
+    assert source_buffer.size() + 100 // 2 - 5 <= buffer.size() <= source_buffer.size() + 50
+    kept = source_buffer.size() - 40
+    for key in ("observation", "achieved_goal", "desired_goal"):
+        np.testing.assert_array_equal(buffer.observations[key][:kept],
+                                      source_buffer.observations[key][:kept])
+    assert export(out / "model.zip", tmp_path / "policy").is_file()
+    exported = json.loads((tmp_path / "policy" / "policy.json").read_text())
+    assert exported["source"]["init_from"] == origin
+    assert load_config(out / "config.yaml").algo["learning_rate"] == 1.0e-4
+
+    # Networks of another shape, a buffer made under other noise, a source run of another
+    # config, or both flags at once: a clear refusal and no run folder.
+    for key, value, flags in ((("algo", "net_arch"), [16, 16], []),
+                              (("env", "noise"), "paper", ["--init-buffer"]),
+                              (("fine_tunes", None), "ego_decay", [])):
+        bad = copy.deepcopy(fine)
+        if key[1] is None:
+            bad[key[0]] = value
+        else:
+            bad[key[0]][key[1]] = value
+        bad_path = tmp_path / "bad.yaml"
+        bad_path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(SystemExit):
+            train.main(["--config", str(bad_path), "--init-from", str(smoke_run), *flags,
+                        "--out", str(tmp_path / "bad"), "--no-progress"])
+        assert not (tmp_path / "bad").exists()
+    bad_out = ["--out", str(tmp_path / "bad"), "--no-progress"]
+    for argv in (["--resume", str(out), "--init-from", str(smoke_run)],  # both at once
+                 ["--init-buffer"],  # a buffer from no run
+                 []):  # a fine-tune config without the run it goes on from
+        with pytest.raises(SystemExit):
+            train.main(["--config", str(path), *argv, *bad_out])
+    assert not (tmp_path / "bad").exists()
+
+
 def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: Path) -> None:
     config = load_config(smoke_run / "config.yaml")
     model = load_model(smoke_run / "model.zip", config)
@@ -198,7 +259,9 @@ def test_terminal_on_success_ends_relabelled_transitions_that_reach_their_goal(
 def test_every_committed_config_loads_and_builds_its_env(path: Path) -> None:
     config = load_config(path)
     assert config.name == path.stem  # the run folder and the README commands use the stem
-    assert config.total_steps >= 500_000  # Table II length or longer
+    # Table II length or longer; a fine-tune goes on from a committed config's run.
+    assert config.total_steps >= 500_000 or (
+        ROOT / "training" / "configs" / f"{config.fine_tunes}.yaml").is_file()
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=config.max_episode_steps,
                    **config.env_kwargs())
     try:

@@ -89,6 +89,8 @@ class TrainingConfig:
     :param algo: DDPG + HER settings
     :param scaling: input scaling of the networks
     :param eval: periodic evaluation settings
+    :param fine_tunes: the config whose runs this one goes on from (``train.py --init-from``),
+        or None for a run from scratch
     """
 
     name: str
@@ -100,6 +102,7 @@ class TrainingConfig:
     algo: dict[str, Any] = field(default_factory=lambda: copy.deepcopy(DEFAULT_ALGO))
     scaling: InputScaling = field(default_factory=InputScaling)
     eval: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_EVAL))
+    fine_tunes: str | None = None
 
     def env_kwargs(self) -> dict[str, Any]:
         return dict(self.env)
@@ -117,7 +120,7 @@ class TrainingConfig:
             "name": self.name, "total_steps": self.total_steps, "seed": self.seed,
             "max_episode_steps": self.max_episode_steps,
             "checkpoint_every": self.checkpoint_every, "env": self.env, "algo": self.algo,
-            "scaling": self.scaling.to_dict(), "eval": self.eval,
+            "scaling": self.scaling.to_dict(), "eval": self.eval, "fine_tunes": self.fine_tunes,
         }
 
     def save(self, path: Path) -> None:
@@ -154,7 +157,7 @@ def load_config(path: str | Path) -> TrainingConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping")
     top = {"name", "total_steps", "seed", "max_episode_steps", "checkpoint_every", "env",
-           "algo", "scaling", "eval"}
+           "algo", "scaling", "eval", "fine_tunes"}
     unknown = sorted(set(data) - top)
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {unknown}")
@@ -169,7 +172,11 @@ def load_config(path: str | Path) -> TrainingConfig:
         algo=_merge(DEFAULT_ALGO, data.get("algo"), f"{path}: algo"),
         scaling=InputScaling(**{key: float(value) for key, value in scaling.items()}),
         eval=_merge(DEFAULT_EVAL, data.get("eval"), f"{path}: eval"),
+        fine_tunes=data.get("fine_tunes"),
     )
+    if config.fine_tunes is not None and (not isinstance(config.fine_tunes, str)
+                                          or not config.fine_tunes):
+        raise ConfigError(f"{path}: fine_tunes must be a config name")
     try:
         Representation(config.env["representation"])
         CurriculumKind(config.env["curriculum"])

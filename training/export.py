@@ -28,6 +28,16 @@ from config import load_config  # noqa: E402
 from ctr_core.observation import check_goal_distance_limit  # noqa: E402
 
 
+# In a fine-tuned run's folder: the run and checkpoint its networks started from.
+INIT_SOURCE = "init_from.json"
+
+
+def read_init_source(run_folder: Path) -> dict[str, Any] | None:
+    """What the run in ``run_folder`` was fine-tuned from (``train.py --init-from``), or None."""
+    path = run_folder / INIT_SOURCE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
 def find_config(model_path: Path) -> Path:
     for folder in (model_path.parent, model_path.parent.parent):
         if (folder / "config.yaml").exists():
@@ -173,14 +183,17 @@ def export(model_path: Path, out: Path, config_path: Path | None = None,
     """Export ``model_path`` into the folder ``out``; returns the metadata path."""
     from ctr_core.learning import actor_layers
 
-    config = load_config(config_path or find_config(model_path))
+    config_path = config_path or find_config(model_path)
+    config = load_config(config_path)
     model = load_model(model_path, config)
     weights, scaling = actor_layers(model)
-    metadata = run_policy_metadata(config, weights, scaling, {
-        "model": str(model_path),
-        "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
-        "steps": int(model.num_timesteps),
-    }, goal_distance_limit)
+    source = {"model": str(model_path),
+              "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+              "steps": int(model.num_timesteps)}
+    init_source = read_init_source(config_path.parent)
+    if init_source is not None:
+        source["init_from"] = init_source
+    metadata = run_policy_metadata(config, weights, scaling, source, goal_distance_limit)
     return write_policy(out, weights, metadata)
 
 

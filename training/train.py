@@ -9,6 +9,11 @@ the periodic evaluation with the lowest mean error so far, ready for ``evaluate.
 policy node), ``checkpoints/`` (model and replay buffer, the latest only), and at the end
 ``model.zip`` and ``summary.json`` (steps, wall_s, steps_per_s). ``--resume DIR`` continues the
 run in DIR from its latest checkpoint.
+
+``--init-from RUN`` fine-tunes: a new run with ``--config``'s settings whose networks (and
+optimiser states) start as those of RUN's latest checkpoint, ``--init-buffer`` also its
+replay buffer. Steps count from 0, so its curriculum starts again (give it a constant one);
+``init_from.json`` in the run folder says where it started.
 """
 
 from __future__ import annotations
@@ -26,11 +31,20 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from config import TrainingConfig, load_config  # noqa: E402
+from export import INIT_SOURCE, read_init_source  # noqa: E402
 
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_BUFFER = "replay_buffer.pkl"
 CHECKPOINT_META = "meta.json"
 BEST_POLICY = "best_policy"
+# What a fine-tune must share with its source run: the networks' shapes and inputs, and, to
+# reuse its replay buffer, everything that made and relabels the stored transitions.
+SAME_FOR_NETWORKS = (("env", "representation"), ("algo", "net_arch"))
+SAME_FOR_BUFFER = (("env", "noise"), ("env", "reward_on_true_tip"), ("env", "substeps"),
+                   ("env", "max_extension_step"), ("env", "max_rotation_step"),
+                   ("env", "robot_file"), ("algo", "buffer_size"),
+                   ("algo", "her_n_sampled_goal"), ("algo", "her_goal_selection_strategy"),
+                   ("algo", "her_terminal_on_success"), ("max_episode_steps", None))
 
 
 def build_model(config: TrainingConfig, env, out: Path):
@@ -141,9 +155,51 @@ class BestPolicyKeeper:
                                   f"({self.config.eval['episodes']} episodes, seed "
                                   f"{self.config.eval['seed']})"),
                   "evaluation": dict(summary)}
+        if read_init_source(self.folder.parent) is not None:
+            source["init_from"] = read_init_source(self.folder.parent)
         metadata = run_policy_metadata(self.config, layers, scaling, source)
         replace_folder(self.folder, lambda staging: write_policy(staging, layers, metadata))
         self.best_mean_error_mm = float(summary["mean_error_mm"])
+
+
+def init_source_mismatches(source: TrainingConfig, config: TrainingConfig,
+                           with_buffer: bool) -> list[str]:
+    """The settings a fine-tune of ``source`` with ``config`` would change but must keep.
+
+    :param with_buffer: the source's replay buffer is reused too
+    """
+    keys = SAME_FOR_NETWORKS + (SAME_FOR_BUFFER if with_buffer else ())
+    mismatches = []
+    for section, key in keys:
+        if key is None:
+            ours, theirs, name = getattr(config, section), getattr(source, section), section
+        else:
+            ours = getattr(config, section).get(key)
+            theirs = getattr(source, section).get(key)
+            name = f"{section}.{key}"
+        if ours != theirs:
+            mismatches.append(f"{name}: {theirs!r} in the source run, {ours!r} here")
+    if config.scaling != source.scaling:
+        mismatches.append(f"scaling: {source.scaling} in the source run, {config.scaling} here")
+    return mismatches
+
+
+def init_from_run(model, source_run: Path, with_buffer: bool) -> dict[str, Any]:
+    """Load the networks (and optimiser states; with ``with_buffer`` the replay buffer) of
+    ``source_run``'s latest checkpoint into ``model``; returns the provenance to record.
+    """
+    import hashlib
+
+    checkpoint = source_run / "checkpoints"
+    meta = json.loads((checkpoint / CHECKPOINT_META).read_text())
+    model_path = checkpoint / CHECKPOINT_MODEL
+    model.set_parameters(str(model_path), exact_match=True, device="cpu")
+    if with_buffer:
+        model.load_replay_buffer(checkpoint / CHECKPOINT_BUFFER)
+    return {"run": str(source_run.resolve()), "config": meta["config"], "seed": meta["seed"],
+            "steps": int(meta["steps"]),
+            "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+            "replay_buffer": bool(with_buffer)}
 
 
 def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer,
@@ -199,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="run folder")
     parser.add_argument("--resume", type=Path, help="continue the run in this folder")
     parser.add_argument("--seed", type=int, help="seed (default: the config's)")
+    parser.add_argument("--init-from", type=Path, metavar="RUN",
+                        help="fine-tune: start from the networks of RUN's latest checkpoint")
+    parser.add_argument("--init-buffer", action="store_true",
+                        help="with --init-from: also start from RUN's replay buffer")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
@@ -209,7 +269,16 @@ def main(argv: list[str] | None = None) -> int:
 
     from ctr_core.learning import HerDDPG, training_envs
 
+    if args.init_from is not None and args.resume is not None:
+        parser.error("--init-from starts a new run; --resume continues one: give one of them")
+    if args.init_buffer and args.init_from is None:
+        parser.error("--init-buffer needs --init-from")
     resume_meta = None
+    source_config = None
+    if args.init_from is not None:
+        if not (args.init_from / "checkpoints" / CHECKPOINT_META).exists():
+            parser.error(f"--init-from: no checkpoint in {args.init_from / 'checkpoints'}")
+        source_config = load_config(args.init_from / "config.yaml")
     if args.resume is not None:
         out = args.resume
         checkpoint = out / "checkpoints"
@@ -227,6 +296,19 @@ def main(argv: list[str] | None = None) -> int:
             config.seed = args.seed
         if args.steps is not None:
             config.total_steps = args.steps
+        if source_config is None and config.fine_tunes is not None:
+            parser.error(f"{args.config} fine-tunes runs of {config.fine_tunes}: give "
+                         "--init-from RUN")
+        if source_config is not None:
+            if config.fine_tunes != source_config.name:
+                parser.error(f"--init-from {args.init_from}: a run of {source_config.name}, "
+                             f"but {args.config} fine-tunes "
+                             f"{config.fine_tunes or 'nothing (no fine_tunes key)'}")
+            mismatches = init_source_mismatches(source_config, config, args.init_buffer)
+            if mismatches:
+                reused = "networks and buffer" if args.init_buffer else "networks"
+                parser.error(f"--init-from {args.init_from}: the config changes what the "
+                             f"source's {reused} depend on: {'; '.join(mismatches)}")
         out = args.out or Path("training/runs") / f"{config.name}-seed{config.seed}"
         if (out / "checkpoints").exists():
             parser.error(f"{out} holds a run already: use --resume {out} or another --out")
@@ -239,6 +321,14 @@ def main(argv: list[str] | None = None) -> int:
         model = build_model(config, env, out)
         done_steps = 0
         wall_before = 0.0
+        if args.init_from is not None:
+            try:
+                init_source = init_from_run(model, args.init_from, args.init_buffer)
+            except BaseException:
+                env.close()
+                raise
+            (out / INIT_SOURCE).write_text(json.dumps(init_source, indent=2) + "\n")
+            print(f"starting from {args.init_from} at its step {init_source['steps']}")
     else:
         model = HerDDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
         model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
@@ -283,6 +373,8 @@ def main(argv: list[str] | None = None) -> int:
         "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
         "session_steps_per_s": round((steps - done_steps) / (time.perf_counter() - started), 1),
     }
+    if read_init_source(out) is not None:
+        summary["init_from"] = read_init_source(out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary))
     env.close()
