@@ -104,12 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.action_scale * runtime.act(observation)
 
     result = follow_path(env, act, points, args.steps_per_goal, seed=args.seed)
-    print(f"mean_tracking_error_mm {result['mean_tracking_error_mm']:.3f} "
-          f"(max {result['max_tracking_error_mm']:.3f}, {len(points)} points, "
-          f"{args.path}, noise {args.noise})")
+    # Files first: a reader that closes the pipe early (`| head`) must not cost the results.
     plot_path = args.plot or Path("outputs") / f"follow_{args.path}.png"
     plot(result, plot_path, f"{args.path} ({args.noise} noise)")
-    print(f"plot: {plot_path}")
     if args.json:
         record = {key: value for key, value in result.items()
                   if key not in ("desired", "achieved")}
@@ -118,6 +115,10 @@ def main(argv: list[str] | None = None) -> int:
                        "goal_distance_limit_m": runtime.goal_distance_limit})
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=2) + "\n")
+    print(f"mean_tracking_error_mm {result['mean_tracking_error_mm']:.3f} "
+          f"(max {result['max_tracking_error_mm']:.3f}, {len(points)} points, "
+          f"{args.path}, noise {args.noise})")
+    print(f"plot: {plot_path}")
     return 0
 
 
