@@ -19,6 +19,7 @@ replay buffer. Steps count from 0, so its curriculum starts again (give it a con
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import signal
 import sys
@@ -39,12 +40,13 @@ CHECKPOINT_META = "meta.json"
 BEST_POLICY = "best_policy"
 # What a fine-tune must share with its source run: the networks' shapes and inputs, and, to
 # reuse its replay buffer, everything that made and relabels the stored transitions.
-SAME_FOR_NETWORKS = (("env", "representation"), ("algo", "net_arch"))
+SAME_FOR_NETWORKS = (("env", "representation"), ("algo", "net_arch"), ("scaling", None))
 SAME_FOR_BUFFER = (("env", "noise"), ("env", "reward_on_true_tip"), ("env", "substeps"),
                    ("env", "max_extension_step"), ("env", "max_rotation_step"),
                    ("env", "robot_file"), ("algo", "buffer_size"),
                    ("algo", "her_n_sampled_goal"), ("algo", "her_goal_selection_strategy"),
                    ("algo", "her_terminal_on_success"), ("max_episode_steps", None))
+# (section, None): a top-level setting, compared whole.
 
 
 def build_model(config: TrainingConfig, env, out: Path):
@@ -137,6 +139,8 @@ class BestPolicyKeeper:
     def __init__(self, folder: Path, config: TrainingConfig) -> None:
         self.folder = folder
         self.config = config
+        # A fine-tune's run folder says where it started before any evaluation runs.
+        self.init_source = read_init_source(folder.parent)
         self.best_mean_error_mm = float("inf")
         from ctr_core.runtime import METADATA_FILE
 
@@ -155,8 +159,8 @@ class BestPolicyKeeper:
                                   f"({self.config.eval['episodes']} episodes, seed "
                                   f"{self.config.eval['seed']})"),
                   "evaluation": dict(summary)}
-        if read_init_source(self.folder.parent) is not None:
-            source["init_from"] = read_init_source(self.folder.parent)
+        if self.init_source is not None:
+            source["init_from"] = self.init_source
         metadata = run_policy_metadata(self.config, layers, scaling, source)
         replace_folder(self.folder, lambda staging: write_policy(staging, layers, metadata))
         self.best_mean_error_mm = float(summary["mean_error_mm"])
@@ -179,8 +183,6 @@ def init_source_mismatches(source: TrainingConfig, config: TrainingConfig,
             name = f"{section}.{key}"
         if ours != theirs:
             mismatches.append(f"{name}: {theirs!r} in the source run, {ours!r} here")
-    if config.scaling != source.scaling:
-        mismatches.append(f"scaling: {source.scaling} in the source run, {config.scaling} here")
     return mismatches
 
 
@@ -188,8 +190,6 @@ def init_from_run(model, source_run: Path, with_buffer: bool) -> dict[str, Any]:
     """Load the networks (and optimiser states; with ``with_buffer`` the replay buffer) of
     ``source_run``'s latest checkpoint into ``model``; returns the provenance to record.
     """
-    import hashlib
-
     checkpoint = source_run / "checkpoints"
     meta = json.loads((checkpoint / CHECKPOINT_META).read_text())
     model_path = checkpoint / CHECKPOINT_MODEL
@@ -373,8 +373,9 @@ def main(argv: list[str] | None = None) -> int:
         "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
         "session_steps_per_s": round((steps - done_steps) / (time.perf_counter() - started), 1),
     }
-    if read_init_source(out) is not None:
-        summary["init_from"] = read_init_source(out)
+    init_source = read_init_source(out)
+    if init_source is not None:
+        summary["init_from"] = init_source
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary))
     env.close()
