@@ -691,8 +691,28 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
         assert figures["controller"] == controller and figures["episodes"] == 3
         assert figures["goal_tolerance_mm"] == pytest.approx(1.0)
         assert 0.0 <= figures["success_rate"] <= 1.0 and figures["mean_error_mm"] > 0.0
+        failures = figures["failures"]
+        assert sum(failures["counts"]) == round(3 * (1.0 - figures["success_rate"]))
+        assert (sum(failures["mean_error_share_mm"]) + failures["succeeded_mean_error_share_mm"]
+                == pytest.approx(figures["mean_error_mm"]))
     with pytest.raises(SystemExit):
         evaluate.main(["--episodes", "3"])  # the policy controller needs --policy
+
+
+def test_failure_bands_split_failed_episodes_and_their_share_of_the_mean() -> None:
+    import evaluate
+
+    errors = np.array([0.5, 0.9, 1.5, 3.0, 4.0, 15.0, 40.0, 1.2])
+    successes = np.array([True, True, False, False, False, False, False, True])
+    bands = evaluate.failure_bands(errors, successes)
+    assert bands["bands_mm"] == ["< 2", "2-5", "5-15", ">= 15"]
+    assert bands["counts"] == [1, 2, 0, 2]  # 15 mm itself is far off
+    assert bands["mean_error_share_mm"] == pytest.approx([1.5 / 8, 7.0 / 8, 0.0, 55.0 / 8])
+    assert bands["succeeded_mean_error_share_mm"] == pytest.approx(2.6 / 8)
+    with pytest.raises(ValueError, match="one final error"):
+        evaluate.failure_bands(errors, successes[:-1])
+    with pytest.raises(ValueError, match="one final error"):
+        evaluate.failure_bands(np.array([]), np.array([], dtype=bool))
 
 
 @pytest.mark.parametrize("representation", ["egocentric", "proprioceptive"])

@@ -11,6 +11,9 @@ up to 150 steps or until the tip is within the policy's goal tolerance (1 mm).
 squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) on the same
 episodes instead, with the step bounds of the policy given (or the paper's, 10 substeps) and
 a 1 mm tolerance.
+
+The figures also split the failed episodes by final error (``failures``): near misses, stalls
+and far-off episodes (``diagnose.py``'s 15 mm), with each band's share of the mean error.
 """
 
 from __future__ import annotations
@@ -27,6 +30,36 @@ import ctr_core
 from ctr_core.evaluation import run_episodes
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
+
+# Final errors (mm) that split the failed episodes into bands; 15 mm is diagnose.py's far off.
+FAILURE_BAND_EDGES_MM = (2.0, 5.0, 15.0)
+
+
+def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
+    """How the failed episodes' final errors split into bands, and how much of the mean error
+    each band makes (the sum of its errors over all episodes).
+
+    :param errors_mm: final true error of every episode (mm)
+    :param successes: whether each episode succeeded
+    :return: ``bands_mm`` (labels), ``counts`` and ``mean_error_share_mm`` per band, and
+        ``succeeded_mean_error_share_mm``
+    """
+    errors_mm = np.asarray(errors_mm, dtype=float)
+    successes = np.asarray(successes, dtype=bool)
+    if errors_mm.shape != successes.shape or errors_mm.ndim != 1 or errors_mm.size == 0:
+        raise ValueError("need one final error and one success flag per episode")
+    edges = (0.0, *FAILURE_BAND_EDGES_MM, np.inf)
+    labels = [f"< {edges[1]:g}"] + [f"{low:g}-{high:g}" for low, high in
+                                    zip(edges[1:-2], edges[2:-1])] + [f">= {edges[-2]:g}"]
+    failed = errors_mm[~successes]
+    band = np.digitize(failed, edges[1:-1])  # 0 .. len(labels) - 1
+    return {
+        "bands_mm": labels,
+        "counts": [int(np.sum(band == index)) for index in range(len(labels))],
+        "mean_error_share_mm": [float(failed[band == index].sum() / errors_mm.size)
+                                for index in range(len(labels))],
+        "succeeded_mean_error_share_mm": float(errors_mm[successes].sum() / errors_mm.size),
+    }
 
 
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
@@ -54,7 +87,15 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
         act = jacobian_policy(env.unwrapped, robot)
     else:
         act = runtime.act
-    summary = run_episodes(env, act, episodes, seed)
+    final = {}  # episode -> (final true error (mm), success)
+
+    def record_end(episode: int, observation, info: dict, done: bool) -> None:
+        if done:
+            final[episode] = (info["error"] * 1e3, info["is_success"])
+
+    summary = run_episodes(env, act, episodes, seed, on_step=record_end)
+    errors_mm, successes = (np.array(column) for column in zip(*final.values()))
+    summary["failures"] = failure_bands(errors_mm, successes)
     summary.update({"controller": controller,
                     "policy": None if policy is None else str(policy), "seed": seed,
                     "noise": noise, "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3,
@@ -118,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"mean_error_mm {summary['mean_error_mm']:.3f}  error_var_mm2 "
           f"{summary['error_var_mm2']:.3f}  success_rate {summary['success_rate']:.3f}  "
           f"episodes {summary['episodes']}")
+    failures = summary["failures"]
+    print("failed, by final error (mm): " + ", ".join(
+        f"{label}: {count}" for label, count in zip(failures["bands_mm"], failures["counts"])))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
