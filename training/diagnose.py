@@ -45,6 +45,8 @@ from ctr_core.runtime import PolicyRuntime, add_goal_distance_limit_option
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from evaluate import FAR_OFF_MM  # noqa: E402
+
 PERTURBATION_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
 PERTURBATIONS_PER_STD = 60
 MOTION_WINDOW = 10  # last steps of an episode over which "still moving" is judged
@@ -229,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none",
                         help="the noise-induced env, as evaluate.py --noise")
-    parser.add_argument("--far-mm", type=float, default=15.0)
+    parser.add_argument("--far-mm", type=float, default=FAR_OFF_MM)
     parser.add_argument("--low-z-mm", type=float, default=80.0)
     parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")
     parser.add_argument("--config", type=Path, help="its run's config.yaml (with --model)")

@@ -31,8 +31,10 @@ from ctr_core.evaluation import run_episodes
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
 
-# Final errors (mm) that split the failed episodes into bands; 15 mm is diagnose.py's far off.
-FAILURE_BAND_EDGES_MM = (2.0, 5.0, 15.0)
+# An episode that ends this far off (mm) is far off, here and in diagnose.py.
+FAR_OFF_MM = 15.0
+# Final errors (mm) that split the failed episodes into bands.
+FAILURE_BAND_EDGES_MM = (2.0, 5.0, FAR_OFF_MM)
 
 
 def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
@@ -87,14 +89,14 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
         act = jacobian_policy(env.unwrapped, robot)
     else:
         act = runtime.act
-    final = {}  # episode -> (final true error (mm), success)
+    ends = []  # (final true error (mm), success) of each episode, in order
 
     def record_end(episode: int, observation, info: dict, done: bool) -> None:
         if done:
-            final[episode] = (info["error"] * 1e3, info["is_success"])
+            ends.append((info["error"] * 1e3, info["is_success"]))
 
     summary = run_episodes(env, act, episodes, seed, on_step=record_end)
-    errors_mm, successes = (np.array(column) for column in zip(*final.values()))
+    errors_mm, successes = (np.array(column) for column in zip(*ends))
     summary["failures"] = failure_bands(errors_mm, successes)
     summary.update({"controller": controller,
                     "policy": None if policy is None else str(policy), "seed": seed,
