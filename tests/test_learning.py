@@ -604,6 +604,56 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
     env.close()
 
 
+def test_noise_free_envs_act_with_the_deterministic_actor_in_learn(tmp_path: Path) -> None:
+    from config import ConfigError
+    from stable_baselines3.common.logger import configure
+
+    from ctr_core.learning import CurriculumCallback
+
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings["algo"].update(action_noise_schedule="tolerance", noise_free_envs=1)
+    config_path = tmp_path / "free.yaml"
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    env = training_envs(config.env_kwargs(), 2, 0, 40)
+    try:
+        model = train.build_model(config, env, tmp_path)
+        model.set_logger(configure(None, []))
+        model.learning_starts = 0  # the actor acts from the first step (noise added to it)
+        model.gradient_steps = 0  # and stays the same, so its actions can be replayed
+        base = np.asarray(config.algo["action_noise_std"])
+        callback = CurriculumCallback(noise_std=base, noise_min_scale=0.1, noise_free_envs=1)
+        model.learn(total_timesteps=20, callback=callback)
+        exploring, free = model.action_noise.noises
+        np.testing.assert_allclose(exploring._sigma, base)  # synced at step 0: full scale
+        np.testing.assert_array_equal(free._sigma, np.zeros(6))
+        samples = np.array([model.action_noise() for _ in range(200)])
+        assert np.all(samples[:, 1] == 0.0) and samples[:, 0].std(axis=0).min() > 0.0
+        # The stored actions of the noise-free env are the actor's own (in its [-1, 1] units).
+        buffer = model.replay_buffer
+        stored = buffer.actions[:buffer.pos, 1]
+        observations = {key: value[:buffer.pos, 1] for key, value in buffer.observations.items()}
+        actor = model.policy.actor
+        import torch
+        with torch.no_grad():
+            replayed = actor(model.policy.obs_to_tensor(observations)[0]).numpy()
+        np.testing.assert_allclose(stored, replayed, atol=1e-5)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="noise_std"):
+        CurriculumCallback(noise_free_envs=1)
+    for bad in (2, -1, True, 0.5):
+        broken = copy.deepcopy(settings)
+        broken["algo"]["noise_free_envs"] = bad
+        config_path.write_text(yaml.safe_dump(broken))
+        with pytest.raises(ConfigError, match="noise_free_envs"):
+            load_config(config_path)
+    settings["algo"]["action_noise_schedule"] = "constant"
+    config_path.write_text(yaml.safe_dump(settings))
+    with pytest.raises(ConfigError, match="noise_free_envs"):
+        load_config(config_path)
+
+
 def test_overlapped_training_runs_every_gradient_step_while_the_envs_step(
         tmp_path: Path) -> None:
     from stable_baselines3.common.logger import configure

@@ -31,6 +31,10 @@ DEFAULT_ALGO: dict[str, Any] = {
     # tolerance in force over the initial one, floored at action_noise_min_scale.
     "action_noise_schedule": "constant",
     "action_noise_min_scale": 0.1,
+    # N > 0 (tolerance schedule only): the last N training envs act with the deterministic
+    # actor, so the buffer holds the stalls that exploration noise shakes loose in training
+    # but that the noise-free evaluation gets stuck in.
+    "noise_free_envs": 0,
     # The HER paper's DDPG regularisers (baselines defaults): actor action L2, target clipping.
     "action_l2": 1.0,
     "clip_target": True,
@@ -199,6 +203,13 @@ def load_config(path: str | Path) -> TrainingConfig:
     if not _is_number(radius) or not 0.0 < radius < float("inf"):
         raise ConfigError(f"{path}: env: near_goal_radius must be a positive number"
                           " (of tolerances)")
+    free, n_envs = config.algo["noise_free_envs"], config.algo["n_envs"]
+    if isinstance(free, bool) or not isinstance(free, int) or not 0 <= free < n_envs:
+        raise ConfigError(f"{path}: algo: noise_free_envs must be an integer in [0, n_envs), "
+                          f"leaving one env exploring")
+    if free and config.algo["action_noise_schedule"] != "tolerance":
+        raise ConfigError(f"{path}: algo: noise_free_envs needs action_noise_schedule: "
+                          f"tolerance")
     if len(config.algo["action_noise_std"]) != 6:
         raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
     return config

@@ -239,7 +239,8 @@ def make_callbacks(config: TrainingConfig, out: Path, checkpointer: Checkpointer
     curriculum = CurriculumCallback(
         noise_std=(np.asarray(algo["action_noise_std"])
                    if algo["action_noise_schedule"] == "tolerance" else None),
-        noise_min_scale=float(algo["action_noise_min_scale"]))
+        noise_min_scale=float(algo["action_noise_min_scale"]),
+        noise_free_envs=algo["noise_free_envs"])
     return CallbackList([curriculum, evaluation, CheckpointCallback()])
 
 

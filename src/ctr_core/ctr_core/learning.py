@@ -244,14 +244,24 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
         )
 
 
-def set_noise_std(noise: ActionNoise, std: np.ndarray) -> None:
+def set_noise_std(noise: ActionNoise, std: np.ndarray, noise_free_envs: int = 0) -> None:
     """Set the std of a Gaussian action noise, or of each env's copy inside the
     ``VectorizedActionNoise`` SB3 wraps it in for vectorised envs (the wrapper's own
-    ``_sigma`` is never read)."""
-    for each in noise.noises if isinstance(noise, VectorizedActionNoise) else [noise]:
+    ``_sigma`` is never read).
+
+    :param noise_free_envs: the last this many envs' copies get a std of zero, so those envs
+        act with the deterministic actor; only once SB3 has made the copies (in ``learn``)
+    """
+    vectorised = isinstance(noise, VectorizedActionNoise)
+    copies = noise.noises if vectorised else [noise]
+    if vectorised and not 0 <= noise_free_envs < len(copies):
+        raise ValueError(f"noise_free_envs must leave at least one of the {len(copies)} envs "
+                         f"exploring, got {noise_free_envs}")
+    first_free = len(copies) - (noise_free_envs if vectorised else 0)
+    for index, each in enumerate(copies):
         if not isinstance(each, NormalActionNoise):
             raise TypeError(f"cannot rescale {type(each).__name__}: not a NormalActionNoise")
-        each._sigma = np.array(std, dtype=float)
+        each._sigma = np.array(std, dtype=float) * (0.0 if index >= first_free else 1.0)
 
 
 class CurriculumCallback(BaseCallback):
@@ -265,16 +275,23 @@ class CurriculumCallback(BaseCallback):
         each sync by the tolerance in force over the initial tolerance (exploration shrinks
         with the goal it has to hit), never below ``noise_min_scale``
     :param noise_min_scale: floor of that scale
+    :param noise_free_envs: the last this many training envs act without noise, so the
+        buffer also holds the deterministic actor's own episodes, the stalls included that
+        noise would shake loose (needs ``noise_std``)
     """
 
     def __init__(self, sync_every: int = 1000, noise_std: np.ndarray | None = None,
-                 noise_min_scale: float = 1.0, verbose: int = 0) -> None:
+                 noise_min_scale: float = 1.0, noise_free_envs: int = 0,
+                 verbose: int = 0) -> None:
         super().__init__(verbose)
         self.sync_every = int(sync_every)
         self.noise_std = None if noise_std is None else np.asarray(noise_std, dtype=float)
         if not 0.0 < noise_min_scale <= 1.0:
             raise ValueError(f"noise_min_scale must be in (0, 1], got {noise_min_scale}")
         self.noise_min_scale = float(noise_min_scale)
+        if noise_free_envs and self.noise_std is None:
+            raise ValueError("noise_free_envs needs noise_std (the tolerance noise schedule)")
+        self.noise_free_envs = int(noise_free_envs)
         self._last_sync = -1
 
     def _sync(self) -> None:
@@ -285,7 +302,7 @@ class CurriculumCallback(BaseCallback):
         if self.noise_std is not None:
             schedule = self.training_env.get_attr("tolerance_schedule", indices=[0])[0]
             scale = max(self.noise_min_scale, tolerance / schedule.initial)
-            set_noise_std(self.model.action_noise, self.noise_std * scale)
+            set_noise_std(self.model.action_noise, self.noise_std * scale, self.noise_free_envs)
             self.logger.record("curriculum/action_noise_scale", scale)
 
     def _on_training_start(self) -> None:
