@@ -605,6 +605,7 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
 
 
 def test_noise_free_envs_act_with_the_deterministic_actor_in_learn(tmp_path: Path) -> None:
+    import torch
     from config import ConfigError
     from stable_baselines3.common.logger import configure
 
@@ -634,7 +635,6 @@ def test_noise_free_envs_act_with_the_deterministic_actor_in_learn(tmp_path: Pat
         stored = buffer.actions[:buffer.pos, 1]
         observations = {key: value[:buffer.pos, 1] for key, value in buffer.observations.items()}
         actor = model.policy.actor
-        import torch
         with torch.no_grad():
             replayed = actor(model.policy.obs_to_tensor(observations)[0]).numpy()
         np.testing.assert_allclose(stored, replayed, atol=1e-5)

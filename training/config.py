@@ -148,6 +148,10 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def load_config(path: str | Path) -> TrainingConfig:
     """Read and validate a training YAML (safe loader).
 
@@ -195,7 +199,7 @@ def load_config(path: str | Path) -> TrainingConfig:
         if not isinstance(getattr(config, section)[key], bool):
             raise ConfigError(f"{path}: {section}: {key} must be true or false")
     steps = config.env["success_steps"]
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+    if not _is_integer(steps) or steps < 1:
         raise ConfigError(f"{path}: env: success_steps must be a positive integer")
     fraction, radius = config.env["near_goal_fraction"], config.env["near_goal_radius"]
     if not _is_number(fraction) or not 0.0 <= fraction <= 1.0:
@@ -204,7 +208,7 @@ def load_config(path: str | Path) -> TrainingConfig:
         raise ConfigError(f"{path}: env: near_goal_radius must be a positive number"
                           " (of tolerances)")
     free, n_envs = config.algo["noise_free_envs"], config.algo["n_envs"]
-    if isinstance(free, bool) or not isinstance(free, int) or not 0 <= free < n_envs:
+    if not _is_integer(free) or not 0 <= free < n_envs:
         raise ConfigError(f"{path}: algo: noise_free_envs must be an integer in [0, n_envs), "
                           f"leaving one env exploring")
     if free and config.algo["action_noise_schedule"] != "tolerance":

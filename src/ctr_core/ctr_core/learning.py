@@ -261,7 +261,7 @@ def set_noise_std(noise: ActionNoise, std: np.ndarray, noise_free_envs: int = 0)
     for index, each in enumerate(copies):
         if not isinstance(each, NormalActionNoise):
             raise TypeError(f"cannot rescale {type(each).__name__}: not a NormalActionNoise")
-        each._sigma = np.array(std, dtype=float) * (0.0 if index >= first_free else 1.0)
+        each._sigma = np.zeros(len(std)) if index >= first_free else np.array(std, dtype=float)
 
 
 class CurriculumCallback(BaseCallback):
