@@ -366,3 +366,47 @@ def test_substeps_apply_the_increment_repeatedly() -> None:
                                                      0, 0], atol=1e-12)
     with pytest.raises(ValueError, match="substeps"):
         CTRReachEnv(substeps=0)
+
+
+def test_retry_failed_fraction_keeps_a_failed_goal_and_is_off_by_default() -> None:
+    def episode(env, action) -> bool:  # whether it succeeded within 3 steps
+        for _ in range(3):
+            _, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        return info["is_success"]
+
+    still = np.zeros(6)
+    retry = gym.make(ctr_core.ENV_ID, max_episode_steps=3, curriculum="constant",
+                     retry_failed_fraction=0.999)
+    retry.reset(seed=0)
+    goal = retry.unwrapped.goal.copy()
+    assert not episode(retry, still)  # a workspace goal is not reached standing still
+    joints = retry.unwrapped.joints
+    observation, _ = retry.reset()
+    assert np.array_equal(retry.unwrapped.goal, goal)  # the failed goal again
+    assert np.array_equal(retry.unwrapped.joints, joints)  # from where the failure ended
+    assert np.allclose(observation["desired_goal"], goal)
+    # After a success the next goal is new, however high the fraction.
+    retry.unwrapped.set_goal(retry.unwrapped.tip)
+    assert episode(retry, still)
+    reached = retry.unwrapped.goal.copy()
+    retry.reset()
+    assert not np.array_equal(retry.unwrapped.goal, reached)
+    # A reset to given joints, or to random starts, draws a new goal.
+    failed = retry.unwrapped.goal.copy()
+    assert not episode(retry, still)
+    retry.reset(options={"joints": retry.unwrapped.robot.home_joints})
+    assert not np.array_equal(retry.unwrapped.goal, failed)
+    # Off (the default), goals are those of the paper's env, draw for draw.
+    default = gym.make(ctr_core.ENV_ID, max_episode_steps=3)
+    off = gym.make(ctr_core.ENV_ID, max_episode_steps=3, retry_failed_fraction=0.0)
+    default.reset(seed=4)
+    off.reset(seed=4)
+    for _ in range(2):
+        episode(default, still)
+        episode(off, still)
+        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
+    for bad in (-0.1, 1.0, 1.5, "0.5", True, None, float("nan")):
+        with pytest.raises(ValueError, match="retry_failed_fraction"):
+            CTRReachEnv(retry_failed_fraction=bad)

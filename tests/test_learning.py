@@ -346,6 +346,25 @@ def test_config_near_goals_train_only_and_are_validated(tmp_path: Path) -> None:
             load_config(config_path)
 
 
+def test_config_failed_goal_retries_train_only_and_are_validated(tmp_path: Path) -> None:
+    from config import ConfigError
+
+    config_path = tmp_path / "retry.yaml"
+    settings = copy.deepcopy(SMOKE_CONFIG)
+    settings["env"]["retry_failed_fraction"] = 0.3
+    config_path.write_text(yaml.safe_dump(settings))
+    config = load_config(config_path)
+    assert config.env_kwargs()["retry_failed_fraction"] == 0.3
+    assert config.eval_env_kwargs()["retry_failed_fraction"] == 0.0  # Table II's goals
+    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
+        "retry_failed_fraction"] == 0.0
+    for bad in (1.0, -0.2, "often", True, float("nan")):
+        settings["env"]["retry_failed_fraction"] = bad
+        config_path.write_text(yaml.safe_dump(settings))
+        with pytest.raises(ConfigError, match="retry_failed_fraction"):
+            load_config(config_path)
+
+
 def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
         tmp_path: Path) -> None:
     settings = copy.deepcopy(SMOKE_CONFIG)

@@ -69,6 +69,9 @@ DEFAULT_ENV: dict[str, Any] = {
     # the tip, where sensor noise is as large as the error (training only).
     "near_goal_fraction": 0.0,
     "near_goal_radius": 2.0,
+    # p in [0, 1): after a failed episode, that share of resets keeps its goal, so the next
+    # episode starts again where the failure (a swing across the goal) ended (training only).
+    "retry_failed_fraction": 0.0,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -117,7 +120,7 @@ class TrainingConfig:
         robot judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
                     reward_on_true_tip=False, terminate_on_success=True, success_steps=1,
-                    near_goal_fraction=0.0)
+                    near_goal_fraction=0.0, retry_failed_fraction=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -207,6 +210,9 @@ def load_config(path: str | Path) -> TrainingConfig:
     if not _is_number(radius) or not 0.0 < radius < float("inf"):
         raise ConfigError(f"{path}: env: near_goal_radius must be a positive number"
                           " (of tolerances)")
+    retry = config.env["retry_failed_fraction"]
+    if not _is_number(retry) or not 0.0 <= retry < 1.0:
+        raise ConfigError(f"{path}: env: retry_failed_fraction must be a number in [0, 1)")
     free, n_envs = config.algo["noise_free_envs"], config.algo["n_envs"]
     if not _is_integer(free) or not 0 <= free < n_envs:
         raise ConfigError(f"{path}: algo: noise_free_envs must be an integer in [0, n_envs), "

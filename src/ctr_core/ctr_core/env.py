@@ -94,6 +94,11 @@ class CTRReachEnv(gym.Env):
     tolerance in force]. Under sensor noise the robot then starts about as close as the noise
     is large, where moving the whole measured error chases the noise; the paper's episodes
     hardly ever start there, and end at success before they could stay there.
+    Training option ``retry_failed_fraction=p``: after an episode that ended without success,
+    that share of resets keeps its goal, so the next episode starts again from the state the
+    failure ended in (the robot always starts where the last episode left it). The
+    deterministic policy fails by swinging back and forth across a goal it cannot settle on;
+    with exploration noise such states are rare in training, and a retry gives them episodes.
 
     ## Arguments
     ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
@@ -104,7 +109,7 @@ class CTRReachEnv(gym.Env):
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
     ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
     ``success_steps`` (1), ``near_goal_fraction`` (0), ``near_goal_radius`` (2 tolerances),
-    ``robot_file`` or ``robot``.
+    ``retry_failed_fraction`` (0, below 1), ``robot_file`` or ``robot``.
 
     ## Version History
     * v0: initial version.
@@ -130,6 +135,7 @@ class CTRReachEnv(gym.Env):
         success_steps: int = 1,
         near_goal_fraction: float = 0.0,
         near_goal_radius: float = 2.0,
+        retry_failed_fraction: float = 0.0,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -162,7 +168,13 @@ class CTRReachEnv(gym.Env):
                                                   0.0, maximum=1.0)
         self.near_goal_radius = _checked_number("near_goal_radius", near_goal_radius, 0.0,
                                                 strict=True)
+        self.retry_failed_fraction = _checked_number("retry_failed_fraction",
+                                                     retry_failed_fraction, 0.0, maximum=1.0)
+        if self.retry_failed_fraction >= 1.0:  # an unreachable state would retry forever
+            raise ValueError(f"retry_failed_fraction must be below 1, got {retry_failed_fraction}")
         self._success_streak = 0
+        # Whether the last step succeeded; None before the episode's first step.
+        self._last_step_succeeded: bool | None = None
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
@@ -228,6 +240,12 @@ class CTRReachEnv(gym.Env):
         if self._sim is None:
             raise RuntimeError("call reset() first")
         return self._sim.state
+
+    def _retry_failed_goal(self) -> bool:
+        """Whether this reset keeps the goal of the episode that just failed (drawn only then,
+        so that runs without retries keep their goals)."""
+        return (self.retry_failed_fraction > 0.0 and self._last_step_succeeded is False
+                and self.np_random.random() < self.retry_failed_fraction)
 
     def _sample_goal(self) -> None:
         # Draw only when near goals are on, so that runs without them keep their goals.
@@ -300,9 +318,10 @@ class CTRReachEnv(gym.Env):
                 self._sim.reset(start)
         if "goal" in options:
             self.set_goal(options["goal"])
-        else:
+        elif not (start is None and self._retry_failed_goal()):
             self._sample_goal()
         self._success_streak = 0
+        self._last_step_succeeded = None
         tolerance = self.goal_tolerance
         observation = self._observation(tolerance)
         return observation, self._info(observation, tolerance, False, True)
@@ -321,6 +340,7 @@ class CTRReachEnv(gym.Env):
         info = self._info(observation, tolerance, snapped, converged)
         reward = 0.0 if info["is_success"] else -1.0
         self._success_streak = self._success_streak + 1 if info["is_success"] else 0
+        self._last_step_succeeded = info["is_success"]
         terminated = (self.terminate_on_success
                       and self._success_streak >= self.success_steps)
         return observation, reward, terminated, False, info

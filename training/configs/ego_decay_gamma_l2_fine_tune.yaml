@@ -1,0 +1,27 @@
+# Tuned, fine-tune with a weaker action penalty: ego_decay_gamma_fine_tune.yaml (same source
+# config, learning rate and gamma) with action_l2 0.1 instead of the HER paper's 1.0.
+# Why: the failures that end 1-5 mm off are stalls, where the actor stops short of the goal;
+# near a goal the Q gain of the last step is about one reward, and at 1.0 the penalty on the
+# squared action is of the same order, so it can pay the actor to stop.
+#   train.py --config training/configs/ego_decay_gamma_l2_fine_tune.yaml \
+#       --init-from RUN_OF_ego_decay_annealed_fine_noise.yaml_SEED_1 --init-buffer
+name: ego_decay_gamma_l2_fine_tune
+fine_tunes: ego_decay_annealed_fine_noise
+total_steps: 150000
+checkpoint_every: 10000
+seed: 1
+env:
+  representation: egocentric
+  curriculum: constant
+  initial_tolerance: 0.020
+  final_tolerance: 0.001
+  curriculum_steps: 200000
+  substeps: 10
+algo:
+  n_envs: 2
+  learning_rate: 1.0e-4
+  learning_starts: 0
+  gamma: 0.98
+  action_l2: 0.1
+  action_noise_schedule: tolerance
+  action_noise_min_scale: 0.05

@@ -1,0 +1,27 @@
+# Tuned, fine-tune with slower target networks: ego_decay_gamma_fine_tune.yaml (same source
+# config, learning rate and gamma) with tau 0.005 (SB3's default) instead of the authors' 0.05.
+# Why: every gamma fine-tune peaks in its first 25-50k steps and then drifts into more far-off
+# swings; at tau 0.05 the targets follow the critic within about 20 updates, so its errors
+# feed back into its own targets. A tenth of that should steady critic and actor.
+#   train.py --config training/configs/ego_decay_gamma_tau_fine_tune.yaml \
+#       --init-from RUN_OF_ego_decay_annealed_fine_noise.yaml_SEED_1 --init-buffer
+name: ego_decay_gamma_tau_fine_tune
+fine_tunes: ego_decay_annealed_fine_noise
+total_steps: 150000
+checkpoint_every: 10000
+seed: 1
+env:
+  representation: egocentric
+  curriculum: constant
+  initial_tolerance: 0.020
+  final_tolerance: 0.001
+  curriculum_steps: 200000
+  substeps: 10
+algo:
+  n_envs: 2
+  learning_rate: 1.0e-4
+  learning_starts: 0
+  gamma: 0.98
+  tau: 0.005
+  action_noise_schedule: tolerance
+  action_noise_min_scale: 0.05
