@@ -766,6 +766,23 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
                 == pytest.approx(figures["mean_error_mm"]))
     with pytest.raises(SystemExit):
         evaluate.main(["--episodes", "3"])  # the policy controller needs --policy
+    # --action-scale multiplies the actor's actions (recorded), and only the actor's.
+    from ctr_core.evaluation import run_episodes
+
+    halved = tmp_path / "halved.json"
+    assert evaluate.main(["--policy", str(policy), "--episodes", "3", "--seed", "1",
+                          "--action-scale", "0.5", "--json", str(halved)]) == 0
+    runtime = PolicyRuntime.load(policy)
+    env = gym.make(ctr_core.ENV_ID, **runtime.env_kwargs())
+    expected = run_episodes(env, lambda o: 0.5 * runtime.act(o), 3, 1)
+    figures = json.loads(halved.read_text())
+    assert figures["action_scale"] == 0.5
+    assert figures["mean_error_mm"] == pytest.approx(expected["mean_error_mm"], rel=1e-12)
+    assert json.loads((tmp_path / "policy.json").read_text())["action_scale"] == 1.0  # unscaled
+    for bad in (["--action-scale", "0"], ["--action-scale", "1.5"], ["--action-scale", "nan"],
+                ["--controller", "jacobian", "--action-scale", "0.5"]):
+        with pytest.raises(SystemExit):
+            evaluate.main(["--policy", str(policy), "--episodes", "3", *bad])
 
 
 def test_failure_bands_split_failed_episodes_and_their_share_of_the_mean() -> None:

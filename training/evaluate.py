@@ -12,6 +12,9 @@ squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) 
 episodes instead, with the step bounds of the policy given (or the paper's, 10 substeps) and
 a 1 mm tolerance.
 
+``--action-scale F`` multiplies every action of the actor (as ``follow_path.py``'s): a
+diagnostic of whether a lower gain would settle more episodes, not a deployment setting.
+
 The figures also split the failed episodes by final error (``failures``): near misses, stalls
 and far-off episodes (``diagnose.py``'s 15 mm), with each band's share of the mean error.
 """
@@ -66,13 +69,15 @@ def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
 
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
              resample_start: bool = False, max_episode_steps: int = 150,
-             controller: str = "policy", goal_distance_limit: float | None = None) -> dict:
+             controller: str = "policy", goal_distance_limit: float | None = None,
+             action_scale: float = 1.0) -> dict:
     """Table II figures of ``policy`` (or of the jacobian baseline) on ``episodes`` episodes.
 
     :param policy: exported policy folder; with ``controller="jacobian"`` optional (its step
         bounds and tolerance are used if given)
     :param controller: ``policy`` or ``jacobian``
     :param goal_distance_limit: the policy's goal distance limit (m; 0: none; None: its own)
+    :param action_scale: factor on every action of the policy (a diagnostic; 1: none)
     """
     robot = ctr_core.load_robot()
     if policy is not None:
@@ -87,8 +92,11 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
                    resample_start=resample_start, robot=robot, **env_kwargs)
     if controller == "jacobian":
         act = jacobian_policy(env.unwrapped, robot)
-    else:
+    elif action_scale == 1.0:
         act = runtime.act
+    else:
+        def act(observation):
+            return action_scale * runtime.act(observation)
     ends = []  # (final true error (mm), success) of each episode, in order
 
     def record_end(episode: int, observation, info: dict, done: bool) -> None:
@@ -100,7 +108,8 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     summary["failures"] = failure_bands(errors_mm, successes)
     summary.update({"controller": controller,
                     "policy": None if policy is None else str(policy), "seed": seed,
-                    "noise": noise, "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3,
+                    "noise": noise, "action_scale": action_scale,
+                    "goal_tolerance_mm": env_kwargs["final_tolerance"] * 1e3,
                     "goal_distance_limit_m": None if controller == "jacobian"
                     else runtime.goal_distance_limit})
     return summary
@@ -144,17 +153,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resample-start", action="store_true",
                         help="start each episode from uniformly sampled joints")
     add_goal_distance_limit_option(parser)
+    parser.add_argument("--action-scale", type=float, default=1.0, metavar="F",
+                        help="multiply every action of the policy by F in (0, 1] "
+                             "(a diagnostic of its gain)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     if args.controller == "policy" and args.policy is None:
         parser.error("--policy is required with --controller policy")
+    if not 0.0 < args.action_scale <= 1.0:  # also rejects nan
+        parser.error(f"--action-scale must be in (0, 1], got {args.action_scale}")
+    if args.action_scale != 1.0 and args.controller != "policy":
+        parser.error("--action-scale scales the policy's actions, not the baseline's")
     try:
         summary = evaluate(args.policy, args.episodes, args.seed,
                            None if args.noise == "none" else args.noise, args.resample_start,
                            controller=args.controller,
-                           goal_distance_limit=args.goal_distance_limit)
+                           goal_distance_limit=args.goal_distance_limit,
+                           action_scale=args.action_scale)
     except PolicyLoadError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
