@@ -887,6 +887,8 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     for episode in episodes:  # a path is never shorter than the displacement it makes
         assert episode["end_path_mm"] >= episode["end_displacement_mm"] - 1e-9
         assert 1 <= episode["end_steps"] <= diagnose.MOTION_WINDOW
+        cosine = episode["end_action_cosine"]
+        assert cosine is None or -1.0 - 1e-9 <= cosine <= 1.0 + 1e-9
     assert 0 <= summary["stalled_moving"] <= summary["stalled"]
     noisy = tmp_path / "noisy.json"
     assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--noise", "paper",
@@ -946,6 +948,46 @@ def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:
     assert motion["last_step_max_rotation_deg"] == pytest.approx(np.degrees(2 * np.pi - 6.2))
     at_rest = diagnose.end_motion([tips[0], tips[0]], [joints[0], joints[0]])
     assert at_rest["end_path_mm"] == 0.0 and at_rest["last_step_max_rotation_deg"] == 0.0
+
+
+def test_diagnose_action_cosine_tells_a_swing_from_a_push() -> None:
+    import diagnose
+
+    action = np.array([0.3, -0.1, 0.0, 0.5, -0.4, 0.1])
+    assert diagnose.action_cosine([action * (-1) ** k for k in range(10)]) == pytest.approx(-1.0)
+    assert diagnose.action_cosine([action, 2.0 * action, action]) == pytest.approx(1.0)
+    turn = [np.eye(6)[0], np.eye(6)[1]]  # at right angles
+    assert diagnose.action_cosine(turn) == pytest.approx(0.0)
+    assert diagnose.action_cosine([action]) is None  # one step: nothing to compare
+    assert diagnose.action_cosine([np.zeros(6), action]) is None
+
+
+def test_diagnose_one_step_probe_reports_each_offset(
+        smoke_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import diagnose
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)
+    out = tmp_path / "one_step.json"
+    assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--one-step", "4",
+                          "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())["summary"]
+    probe = summary["one_step"]
+    assert probe["states"] == 4 and set(probe["by_offset_mm"]) == {"0", "1", "2", "5"}
+    for offset, row in probe["by_offset_mm"].items():
+        assert 0.0 <= row["within_tolerance"] <= 1.0
+        assert 0.0 <= row["tip_move_median_mm"] <= row["tip_move_p90_mm"]
+        assert 0.0 <= row["error_after_median_mm"] <= row["error_after_p90_mm"]
+    # Standing still at the goal would be 0 mm: the error after the step is the tip's move.
+    assert probe["by_offset_mm"]["0"]["error_after_median_mm"] == pytest.approx(
+        probe["by_offset_mm"]["0"]["tip_move_median_mm"], abs=1e-6)
+    without = tmp_path / "plain.json"
+    assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--json",
+                          str(without)]) == 0
+    assert "one_step" not in json.loads(without.read_text())["summary"]
+    with pytest.raises(SystemExit):
+        diagnose.main(["--policy", str(policy), "--one-step", "-1"])
+    assert "--one-step" in capsys.readouterr().err
 
 
 def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -> None:

@@ -2,7 +2,8 @@
 
     .venv/bin/python training/diagnose.py --policy training/policies/ego_decay \
         [--episodes 150] [--seed 0] [--noise paper] [--far-mm 15] [--low-z-mm 80] \
-        [--model MODEL.zip --config RUN/config.yaml] [--restart-far] [--json FILE]
+        [--model MODEL.zip --config RUN/config.yaml] [--restart-far] [--one-step N]
+        [--json FILE]
 
 For each episode (same goals and starts as ``evaluate.py --seed S``): the final and the
 smallest error, the snaps, the goal and the final joints. The summary counts
@@ -12,7 +13,9 @@ smallest error, the snaps, the goal and the final joints. The summary counts
 * **stalled** episodes (not far, not successful): the policy ends short of the goal, and
   whether it is at rest there or still moving: the tip's path over the last
   ``MOTION_WINDOW`` steps against its net displacement (an oscillation has a long path and a
-  short displacement), and the largest joint change of the last step.
+  short displacement), and the largest joint change of the last step;
+* for both, the mean cosine between consecutive actions over those steps (``-1``: the actor
+  alternates between two opposite actions, a swing across the goal).
 
 With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
 critic at each stalled episode's last state: Q of the actor's action against the one-step
@@ -26,6 +29,10 @@ policy: whether the goal can be reached from there at all, and whether the polic
 reach it with more time. It also records the policy's mean action and mean |action| per
 joint over its last ``MOTION_WINDOW`` steps there (a large |action| with a mean near zero is a
 back-and-forth swing).
+
+With ``--one-step N`` it also takes N uniformly sampled joint states, puts a goal 0, 1, 2
+and 5 mm from each tip and runs one step of the actor: how far it moves the tip and how
+often it lands within the tolerance (at 0 mm: whether it can stand still at a goal).
 """
 
 from __future__ import annotations
@@ -52,6 +59,7 @@ PERTURBATIONS_PER_STD = 60
 MOTION_WINDOW = 10  # last steps of an episode over which "still moving" is judged
 MOVING_PATH_MM = 1.0  # tip path over MOTION_WINDOW steps above which a stall is not at rest
 RESTART_STEPS = 150  # more steps from a far episode's last state (one episode's worth)
+ONE_STEP_OFFSETS_MM = (0.0, 1.0, 2.0, 5.0)  # goal distances of --one-step
 
 
 def critic_probe(model, env, observation: dict, action: np.ndarray,
@@ -95,7 +103,14 @@ class EpisodeRows:
         self._errors: list[float] = []
         self._tips: list[np.ndarray] = []
         self._joints: list[np.ndarray] = []
+        self._actions: list[np.ndarray] = []
         self._snaps = 0
+
+    def act(self, observation: dict) -> np.ndarray:
+        """The policy's action, kept for the episode's row (pass this to ``run_episodes``)."""
+        action = self.runtime.act(observation)
+        self._actions = (self._actions + [action])[-MOTION_WINDOW:]
+        return action
 
     def __call__(self, episode: int, observation: dict, info: dict, done: bool) -> None:
         self._errors.append(info["error"] * 1e3)
@@ -110,7 +125,8 @@ class EpisodeRows:
                "snaps": self._snaps, "success": bool(info["is_success"]),
                "goal_mm": (self.env.goal * 1e3).round(1).tolist(),
                "final_joints": self.env.joints.round(4).tolist(),
-               **end_motion(self._tips, self._joints)}
+               **end_motion(self._tips, self._joints),
+               "end_action_cosine": action_cosine(self._actions)}
         if self.model is not None and not row["success"] and errors[-1] <= self.far_mm:
             row["critic"] = critic_probe(self.model, self.env, observation,
                                          self.runtime.act(observation), self.rng)
@@ -118,7 +134,8 @@ class EpisodeRows:
             row["restart"] = restart_probe(self.env, self.runtime, self.restart_robot,
                                            observation)
         self.rows.append(row)
-        self._errors, self._tips, self._joints, self._snaps = [], [], [], 0
+        self._errors, self._tips, self._joints, self._actions = [], [], [], []
+        self._snaps = 0
 
 
 def restart_probe(env, runtime: PolicyRuntime, robot, observation: dict) -> dict:
@@ -161,14 +178,67 @@ def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
             "last_step_max_rotation_deg": float(np.degrees(np.abs(rotation).max()))}
 
 
+def action_cosine(actions: list[np.ndarray]) -> float | None:
+    """The mean cosine between consecutive actions (-1: a swing back and forth between two
+    opposite actions; +1: a steady push), or None with fewer than two non-zero actions."""
+    pairs = [(a, b) for a, b in zip(actions, actions[1:])
+             if np.linalg.norm(a) > 0.0 and np.linalg.norm(b) > 0.0]
+    if not pairs:
+        return None
+    return float(np.mean([np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
+                          for a, b in pairs]))
+
+
+def one_step_precision(runtime: PolicyRuntime, robot, env, offsets_mm: list[float],
+                       states: int, seed: int) -> dict:
+    """One step of the actor from goals ``offsets_mm`` away from the tip (random direction)
+    of ``states`` uniformly sampled joints: how far it moves the tip, how far from the goal it
+    ends, and how often within the tolerance. 0 mm asks whether the actor can stand still.
+
+    :return: per offset (mm, as text): the median and 90th percentile of the tip move and of
+        the error after the step (mm), and the share that ends within the goal tolerance
+    """
+    rng = np.random.default_rng(seed)
+    rows: dict[float, list[tuple[float, float, bool]]] = {offset: [] for offset in offsets_mm}
+    for _ in range(states):
+        joints = robot.sample_joints(rng)
+        tip = robot.forward(joints).position
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        for offset in offsets_mm:
+            observation, _ = env.reset(options={"joints": joints,
+                                                "goal": tip + direction * offset * 1e-3})
+            start = env.unwrapped.tip
+            _, _, _, _, info = env.step(runtime.act(observation))
+            moved = float(np.linalg.norm(env.unwrapped.tip - start) * 1e3)
+            rows[offset].append((moved, info["error"] * 1e3, bool(info["is_success"])))
+    result = {}
+    for offset, values in rows.items():
+        moved, after, success = (np.array(column) for column in zip(*values))
+        result[f"{offset:g}"] = {
+            "tip_move_median_mm": float(np.median(moved)),
+            "tip_move_p90_mm": float(np.percentile(moved, 90)),
+            "error_after_median_mm": float(np.median(after)),
+            "error_after_p90_mm": float(np.percentile(after, 90)),
+            "within_tolerance": float(np.mean(success))}
+    return {"states": states, "seed": seed, "by_offset_mm": result}
+
+
 def median_of(rows: list[dict], key: str) -> float | None:
     """The median of one field over some rows (episodes or critic probes; None for none)."""
     return float(np.median([row[key] for row in rows])) if rows else None
 
 
+def median_cosine(rows: list[dict]) -> float | None:
+    values = [row["end_action_cosine"] for row in rows if row["end_action_cosine"] is not None]
+    return float(np.median(values)) if values else None
+
+
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None, noise: str | None = None,
-             goal_distance_limit: float | None = None, restart_far: bool = False) -> dict:
+             goal_distance_limit: float | None = None, restart_far: bool = False,
+             one_step_states: int = 0,
+             one_step_offsets_mm: tuple[float, ...] = ONE_STEP_OFFSETS_MM) -> dict:
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
                                  goal_distance_limit=goal_distance_limit)
@@ -176,7 +246,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
                    **runtime.env_kwargs())
     recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed),
                            restart_robot=robot if restart_far else None)
-    run_episodes(env, runtime.act, episodes, seed, on_step=recorder)
+    run_episodes(env, recorder.act, episodes, seed, on_step=recorder)
     rows = recorder.rows
     far = [row for row in rows if row["final_error_mm"] > far_mm]
     stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
@@ -197,6 +267,8 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "stalled_median_end_path_mm": median_of(stalled, "end_path_mm"),
         "stalled_median_end_displacement_mm": median_of(stalled, "end_displacement_mm"),
         "far_median_end_path_mm": median_of(far, "end_path_mm"),
+        "stalled_median_end_action_cosine": median_cosine(stalled),
+        "far_median_end_action_cosine": median_cosine(far),
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:
@@ -220,6 +292,9 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
             "policy_median_abs_mean_action": np.median(
                 np.abs([r["policy_mean_action"] for r in restarted]), axis=0).round(3).tolist(),
         }
+    if one_step_states:
+        summary["one_step"] = one_step_precision(runtime, robot, env, list(one_step_offsets_mm),
+                                                 one_step_states, seed)
     return {"summary": summary, "episodes": rows}
 
 
@@ -239,10 +314,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--restart-far", action="store_true",
                         help="go on from each far episode's last state with the jacobian "
                              "baseline and with the policy")
+    parser.add_argument("--one-step", type=int, default=0, metavar="N",
+                        help="also one step of the actor from goals 0, 1, 2 and 5 mm off the "
+                             "tip of N sampled joint states")
     parser.add_argument("--json", type=Path, help="write summary and episodes here")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.one_step < 0:
+        parser.error("--one-step must be >= 0")
     model = None
     if args.model is not None:
         from config import load_config
@@ -251,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
         model = load_model(args.model, load_config(args.config or find_config(args.model)))
     result = diagnose(args.policy, args.episodes, args.seed, args.far_mm, args.low_z_mm, model,
                       None if args.noise == "none" else args.noise, args.goal_distance_limit,
-                      args.restart_far)
+                      args.restart_far, args.one_step)
     print(json.dumps(result["summary"], indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
