@@ -228,6 +228,26 @@ def test_clip_gives_nearest_valid_configuration(robot: Robot) -> None:
         np.testing.assert_allclose(robot.clip(clipped), clipped, atol=1e-15)
 
 
+def test_extension_limits_at_names_the_bounds_a_configuration_lies_on(robot: Robot) -> None:
+    names = [name for name, _, _ in Robot.EXTENSION_LIMITS]
+    # Home: all tubes out, bases together.
+    assert robot.extension_limits_at(robot.home_joints) == [names[0], names[2], names[4]]
+    lengths = robot.lengths
+    outer, middle_gap, inner_gap = -lengths[2], 0.1, lengths[0] - lengths[1]
+    q = [outer - middle_gap - inner_gap, outer - middle_gap, outer, 1.0, 2.0, 3.0]
+    assert robot.extension_limits_at(q) == [names[1], names[5]]
+    q[2] = outer + 2e-4  # 0.2 mm off the bound: not on it, unless the tolerance says so
+    assert robot.extension_limits_at(q) == [names[5]]
+    assert robot.extension_limits_at(q, tolerance=3e-4) == [names[1], names[5]]
+    rng = np.random.default_rng(5)
+    assert not any(robot.extension_limits_at(robot.sample_joints(rng), tolerance=1e-9)
+                   for _ in range(50))  # interior points almost surely
+    # Every clipped step outward lands on the bound it crossed.
+    assert names[0] in robot.extension_limits_at(robot.clip([-0.2, -0.1, 0.004, 0, 0, 0]))
+    with pytest.raises(InvalidJointsError, match="shape"):
+        robot.extension_limits_at([0.0] * 5)
+
+
 def test_sample_joints_is_uniform_over_valid_space(robot: Robot) -> None:
     rng = np.random.default_rng(0)
     samples = np.array([robot.sample_joints(rng) for _ in range(20000)])

@@ -20,6 +20,7 @@ from ctr_core.curriculum import GoalTolerance
 from ctr_core.learning import GoalErrorExtractor, training_envs
 from ctr_core.observation import InputScaling, policy_input
 from ctr_core.reward import TOLERANCE_INDEX
+from ctr_core.robot import Robot
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -889,7 +890,12 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
         assert 1 <= episode["end_steps"] <= diagnose.MOTION_WINDOW
         cosine = episode["end_action_cosine"]
         assert cosine is None or -1.0 - 1e-9 <= cosine <= 1.0 + 1e-9
+        assert set(episode["end_limits"]) <= {name for name, _, _ in Robot.EXTENSION_LIMITS}
     assert 0 <= summary["stalled_moving"] <= summary["stalled"]
+    assert summary["stalled_moving"] + summary["stalled_at_rest"] == summary["stalled"]
+    assert 0 <= summary["stalled_at_rest_at_a_limit"] <= summary["stalled_at_rest"]
+    assert summary["succeeded_at_a_limit"] == sum(
+        bool(episode["end_limits"]) for episode in episodes if episode["success"])
     noisy = tmp_path / "noisy.json"
     assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--noise", "paper",
                           "--json", str(noisy)]) == 0

@@ -15,7 +15,9 @@ smallest error, the snaps, the goal and the final joints. The summary counts
   ``MOTION_WINDOW`` steps against its net displacement (an oscillation has a long path and a
   short displacement), and the largest joint change of the last step;
 * for both, the mean cosine between consecutive actions over those steps (``-1``: the actor
-  alternates between two opposite actions, a swing across the goal).
+  alternates between two opposite actions, a swing across the goal), and the bounds of
+  eqs. 3-4 the final joints lie on (``Robot.extension_limits_at``; a stall at rest on one
+  pushes into it).
 
 With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
 critic at each stalled episode's last state: Q of the actor's action against the one-step
@@ -126,7 +128,8 @@ class EpisodeRows:
                "goal_mm": (self.env.goal * 1e3).round(1).tolist(),
                "final_joints": self.env.joints.round(4).tolist(),
                **end_motion(self._tips, self._joints),
-               "end_action_cosine": action_cosine(self._actions)}
+               "end_action_cosine": action_cosine(self._actions),
+               "end_limits": self.env.robot.extension_limits_at(self.env.joints)}
         if self.model is not None and not row["success"] and errors[-1] <= self.far_mm:
             row["critic"] = critic_probe(self.model, self.env, observation,
                                          self.runtime.act(observation), self.rng)
@@ -250,6 +253,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
     rows = recorder.rows
     far = [row for row in rows if row["final_error_mm"] > far_mm]
     stalled = [row for row in rows if not row["success"] and row["final_error_mm"] <= far_mm]
+    at_rest = [row for row in stalled if row["end_path_mm"] <= MOVING_PATH_MM]
     summary = {
         "policy": str(policy), "episodes": episodes, "seed": seed, "noise": noise,
         "goal_distance_limit_m": runtime.goal_distance_limit,
@@ -267,6 +271,10 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "stalled_median_end_path_mm": median_of(stalled, "end_path_mm"),
         "stalled_median_end_displacement_mm": median_of(stalled, "end_displacement_mm"),
         "far_median_end_path_mm": median_of(far, "end_path_mm"),
+        "stalled_at_rest": len(at_rest),
+        "stalled_at_rest_at_a_limit": sum(bool(row["end_limits"]) for row in at_rest),
+        "far_at_a_limit": sum(bool(row["end_limits"]) for row in far),
+        "succeeded_at_a_limit": sum(bool(row["end_limits"]) for row in rows if row["success"]),
         "stalled_median_end_action_cosine": median_cosine(stalled),
         "far_median_end_action_cosine": median_cosine(far),
     }

@@ -197,6 +197,32 @@ class Robot:
             raise InvalidJointsError(f"joints must be finite, got {joints.tolist()}")
         return _solver.clip_joints(joints, self.lengths)
 
+    # The bounds of eqs. 3-4 as the box of the relative extensions (beta_3, beta_3 - beta_2,
+    # beta_2 - beta_1): (name, coordinate, lower or upper end).
+    EXTENSION_LIMITS = (("outer tube fully extended (beta_3 = 0)", 0, "upper"),
+                        ("outer tube fully retracted (beta_3 = -L_3)", 0, "lower"),
+                        ("middle base at the outer base (beta_2 = beta_3)", 1, "lower"),
+                        ("middle tube end at the outer end (L_2 + beta_2 = L_3 + beta_3)", 1,
+                         "upper"),
+                        ("inner base at the middle base (beta_1 = beta_2)", 2, "lower"),
+                        ("inner tube end at the middle end (L_1 + beta_1 = L_2 + beta_2)", 2,
+                         "upper"))
+
+    def extension_limits_at(self, q: np.ndarray | list[float],
+                            tolerance: float = 1e-4) -> list[str]:
+        """The bounds of eqs. 3-4 that ``q`` lies on (within ``tolerance`` m), by name; there a
+        step outward is clipped away (:meth:`clip`).
+
+        :raises InvalidJointsError: wrong shape
+        """
+        joints = self._as_joints(q)
+        lengths = self.lengths
+        gaps = (joints[2], joints[2] - joints[1], joints[1] - joints[0])
+        bounds = ((-lengths[2], 0.0), (0.0, lengths[1] - lengths[2]),
+                  (0.0, lengths[0] - lengths[1]))
+        return [name for name, index, end in self.EXTENSION_LIMITS
+                if abs(gaps[index] - bounds[index][end == "upper"]) <= tolerance]
+
     def sample_joints(self, rng: np.random.Generator) -> np.ndarray:
         """Uniform sample of the valid joint space (the valid extensions form a box in the
         relative coordinates of eq. 12, a volume-preserving map of the absolute ones)."""
