@@ -326,43 +326,35 @@ def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
             load_config(config_path)
 
 
-def test_config_near_goals_train_only_and_are_validated(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fraction, good, bad_values", [
+    ("near_goal_fraction", {"near_goal_fraction": 0.5, "near_goal_radius": 3},
+     [("near_goal_fraction", 1.2), ("near_goal_fraction", "half"), ("near_goal_radius", 0),
+      ("near_goal_radius", True)]),
+    ("retry_failed_fraction", {"retry_failed_fraction": 0.3},
+     [("retry_failed_fraction", 1.0), ("retry_failed_fraction", -0.2),
+      ("retry_failed_fraction", "often"), ("retry_failed_fraction", True),
+      ("retry_failed_fraction", float("nan"))]),
+])
+def test_config_training_goal_options_train_only_and_are_validated(
+        tmp_path: Path, fraction: str, good: dict, bad_values: list) -> None:
+    """Near goals and retried failed goals: training only (off by default and in every
+    evaluation, which keeps Table II's goals), and a bad value names its key."""
     from config import ConfigError
 
-    config_path = tmp_path / "near.yaml"
+    config_path = tmp_path / "goals.yaml"
     settings = copy.deepcopy(SMOKE_CONFIG)
-    settings["env"].update(near_goal_fraction=0.5, near_goal_radius=3)
+    settings["env"].update(good)
     config_path.write_text(yaml.safe_dump(settings))
     config = load_config(config_path)
-    assert config.env_kwargs()["near_goal_fraction"] == 0.5
-    assert config.eval_env_kwargs()["near_goal_fraction"] == 0.0  # Table II's goals
-    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
-        "near_goal_fraction"] == 0.0
-    for key, bad in (("near_goal_fraction", 1.2), ("near_goal_fraction", "half"),
-                     ("near_goal_radius", 0), ("near_goal_radius", True)):
+    for key, value in good.items():
+        assert config.env_kwargs()[key] == value
+    assert config.eval_env_kwargs()[fraction] == 0.0
+    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[fraction] == 0.0
+    for key, bad in bad_values:
         broken = copy.deepcopy(settings)
         broken["env"][key] = bad
         config_path.write_text(yaml.safe_dump(broken))
         with pytest.raises(ConfigError, match=key):
-            load_config(config_path)
-
-
-def test_config_failed_goal_retries_train_only_and_are_validated(tmp_path: Path) -> None:
-    from config import ConfigError
-
-    config_path = tmp_path / "retry.yaml"
-    settings = copy.deepcopy(SMOKE_CONFIG)
-    settings["env"]["retry_failed_fraction"] = 0.3
-    config_path.write_text(yaml.safe_dump(settings))
-    config = load_config(config_path)
-    assert config.env_kwargs()["retry_failed_fraction"] == 0.3
-    assert config.eval_env_kwargs()["retry_failed_fraction"] == 0.0  # Table II's goals
-    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
-        "retry_failed_fraction"] == 0.0
-    for bad in (1.0, -0.2, "often", True, float("nan")):
-        settings["env"]["retry_failed_fraction"] = bad
-        config_path.write_text(yaml.safe_dump(settings))
-        with pytest.raises(ConfigError, match="retry_failed_fraction"):
             load_config(config_path)
 
 
