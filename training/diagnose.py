@@ -184,12 +184,11 @@ def end_motion(tips: list[np.ndarray], joints: list[np.ndarray]) -> dict:
 def action_cosine(actions: list[np.ndarray]) -> float | None:
     """The mean cosine between consecutive actions (-1: a swing back and forth between two
     opposite actions; +1: a steady push), or None with fewer than two non-zero actions."""
-    pairs = [(a, b) for a, b in zip(actions, actions[1:])
-             if np.linalg.norm(a) > 0.0 and np.linalg.norm(b) > 0.0]
-    if not pairs:
-        return None
-    return float(np.mean([np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
-                          for a, b in pairs]))
+    norms = [float(np.linalg.norm(action)) for action in actions]
+    cosines = [np.dot(a, b) / (norm_a * norm_b)
+               for a, b, norm_a, norm_b in zip(actions, actions[1:], norms, norms[1:])
+               if norm_a > 0.0 and norm_b > 0.0]
+    return float(np.mean(cosines)) if cosines else None
 
 
 def one_step_precision(runtime: PolicyRuntime, robot, env, offsets_mm: list[float],
@@ -228,12 +227,9 @@ def one_step_precision(runtime: PolicyRuntime, robot, env, offsets_mm: list[floa
 
 
 def median_of(rows: list[dict], key: str) -> float | None:
-    """The median of one field over some rows (episodes or critic probes; None for none)."""
-    return float(np.median([row[key] for row in rows])) if rows else None
-
-
-def median_cosine(rows: list[dict]) -> float | None:
-    values = [row["end_action_cosine"] for row in rows if row["end_action_cosine"] is not None]
+    """The median of one field over some rows (episodes or critic probes), leaving out rows
+    where it is None; None for no values."""
+    values = [row[key] for row in rows if row[key] is not None]
     return float(np.median(values)) if values else None
 
 
@@ -275,8 +271,8 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "stalled_at_rest_at_a_limit": sum(bool(row["end_limits"]) for row in at_rest),
         "far_at_a_limit": sum(bool(row["end_limits"]) for row in far),
         "succeeded_at_a_limit": sum(bool(row["end_limits"]) for row in rows if row["success"]),
-        "stalled_median_end_action_cosine": median_cosine(stalled),
-        "far_median_end_action_cosine": median_cosine(far),
+        "stalled_median_end_action_cosine": median_of(stalled, "end_action_cosine"),
+        "far_median_end_action_cosine": median_of(far, "end_action_cosine"),
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:

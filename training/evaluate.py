@@ -67,6 +67,21 @@ def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
     }
 
 
+def add_action_scale_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--action-scale F`` (default 1): every action of the actor times F, a diagnostic of
+    its gain (here and in ``follow_path.py``); F outside (0, 1], or nan, is a usage error."""
+
+    def factor(text: str) -> float:
+        value = float(text)
+        if not 0.0 < value <= 1.0:  # also rejects nan
+            raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+        return value
+
+    parser.add_argument("--action-scale", type=factor, default=1.0, metavar="F",
+                        help="multiply every action of the actor by F, 0 < F <= 1 "
+                             "(a diagnostic of its gain)")
+
+
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
              resample_start: bool = False, max_episode_steps: int = 150,
              controller: str = "policy", goal_distance_limit: float | None = None,
@@ -92,8 +107,6 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
                    resample_start=resample_start, robot=robot, **env_kwargs)
     if controller == "jacobian":
         act = jacobian_policy(env.unwrapped, robot)
-    elif action_scale == 1.0:
-        act = runtime.act
     else:
         def act(observation):
             return action_scale * runtime.act(observation)
@@ -153,17 +166,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resample-start", action="store_true",
                         help="start each episode from uniformly sampled joints")
     add_goal_distance_limit_option(parser)
-    parser.add_argument("--action-scale", type=float, default=1.0, metavar="F",
-                        help="multiply every action of the policy by F in (0, 1] "
-                             "(a diagnostic of its gain)")
+    add_action_scale_option(parser)
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     if args.controller == "policy" and args.policy is None:
         parser.error("--policy is required with --controller policy")
-    if not 0.0 < args.action_scale <= 1.0:  # also rejects nan
-        parser.error(f"--action-scale must be in (0, 1], got {args.action_scale}")
     if args.action_scale != 1.0 and args.controller != "policy":
         parser.error("--action-scale scales the policy's actions, not the baseline's")
     try:

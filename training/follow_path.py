@@ -27,6 +27,10 @@ from ctr_core.evaluation import follow_path
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from evaluate import add_action_scale_option  # noqa: E402
+
 
 def point(text: str) -> tuple[float, float, float]:
     values = [float(value) for value in text.split(",")]
@@ -80,13 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--seed", type=int, default=0)
     add_goal_distance_limit_option(parser)
-    parser.add_argument("--action-scale", type=float, default=1.0, metavar="F",
-                        help="multiply the actor's actions by F, 0 < F <= 1 (a diagnostic)")
+    add_action_scale_option(parser)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plot", type=Path, help="PNG (default: outputs/follow_<path>.png)")
     args = parser.parse_args(argv)
-    if not 0.0 < args.action_scale <= 1.0:  # also rejects nan
-        parser.error(f"--action-scale must be in (0, 1], got {args.action_scale}")
     try:
         points = trajectories.make_path(args.path, center=args.center, radius=args.radius,
                                         normal=args.normal, start=args.start, end=args.end,
