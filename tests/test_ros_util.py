@@ -1,8 +1,11 @@
 """``ctr_ros_util.run_node``: the nodes' shared main() ends quietly when a callback fails
-because the context was shut down under it (Ctrl-C racing a publish), and otherwise lets the
-error through."""
+because the context was shut down under it (Ctrl-C racing a publish) or because Ctrl-C
+interrupted it, and otherwise lets the error through."""
 
 from __future__ import annotations
+
+import signal
+import time
 
 import pytest
 import rclpy
@@ -34,6 +37,34 @@ class _FailingCallback(Node):
 
     def callback(self) -> None:
         raise RuntimeError("a real bug")
+
+
+class _InterruptHiddenByAnError(Node):
+    """What Ctrl-C does when it lands in rclpy's take of a message: the KeyboardInterrupt is
+    raised inside the message's conversion, and pybind11 replaces it with a RuntimeError
+    that does not chain it, while the context is still up. (rclpy's own handlers are
+    uninstalled so that its signal thread cannot shut the context down first.)"""
+
+    def __init__(self) -> None:
+        super().__init__("interrupt_hidden_by_an_error")
+        rclpy.signals.uninstall_signal_handlers()
+        self.create_timer(0.01, self.callback)
+
+    def callback(self) -> None:
+        try:
+            signal.raise_signal(signal.SIGINT)
+            time.sleep(5.0)  # the Python handler runs before this returns
+        except KeyboardInterrupt:
+            pass
+        assert rclpy.ok()
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+
+def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:
+    handler = signal.getsignal(signal.SIGINT)
+    run_node(_InterruptHiddenByAnError, "test_node", args=[])
+    assert not rclpy.ok()
+    assert signal.getsignal(signal.SIGINT) is handler  # run_node's recorder is gone
 
 
 def test_an_error_after_shutdown_ends_the_node_quietly() -> None:

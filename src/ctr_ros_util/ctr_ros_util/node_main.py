@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import signal
 import sys
-from typing import Callable
+import threading
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -35,14 +38,44 @@ def drop_half_built_rclpy_futures(previous: Callable) -> Callable:
     return hook
 
 
+@contextmanager
+def recording_interrupts() -> Iterator[threading.Event]:
+    """Within the block, note every SIGINT in the returned event, then handle it as before.
+
+    Ctrl-C's KeyboardInterrupt can land inside the Python code rclpy runs while it converts a
+    message it takes (the message class's ``__init__``); pybind11 then replaces it with a
+    ``RuntimeError`` ("Unable to convert call argument ...") that says nothing of the
+    interrupt, and rclpy's signal thread may not have shut the context down yet. The event
+    tells such an error from a real one. Enter it before ``rclpy.init``: rclpy's handler
+    chains to the Python one, and setting a Python handler after it would replace it.
+    Outside the main thread (where no handler can be set) the event is never set.
+    """
+    received = threading.Event()
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield received  # SIGINT ignored or not ours to watch
+        return
+
+    def note_and_pass_on(signum, frame):
+        received.set()
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, note_and_pass_on)
+    try:
+        yield received
+    finally:
+        if signal.getsignal(signal.SIGINT) is note_and_pass_on:
+            signal.signal(signal.SIGINT, previous)
+
+
 def run_node(make_node: Callable[[], Node], executable: str,
              args: list[str] | None = None) -> None:
     """Create the node and spin it until Ctrl-C or an external shutdown.
 
     A bad parameter at start-up is one line ``EXECUTABLE: error: ...`` on stderr and exit
     status 2, as a command-line tool's usage error. An error once the context is shut down
-    (Ctrl-C or SIGTERM racing a timer callback that publishes) is part of the shutdown;
-    anything else propagates.
+    (Ctrl-C or SIGTERM racing a timer callback that publishes), or after a Ctrl-C (one that
+    interrupted rclpy taking a message), is part of the shutdown; anything else propagates.
 
     :param make_node: the node's constructor (it reads and checks its parameters)
     :param executable: the name the error line starts with
@@ -50,25 +83,25 @@ def run_node(make_node: Callable[[], Node], executable: str,
     """
     if not getattr(sys.unraisablehook, "drops_half_built_rclpy_futures", False):
         sys.unraisablehook = drop_half_built_rclpy_futures(sys.unraisablehook)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = make_node()
-        rclpy.spin(node)
-    except (ParameterError, ParameterException) as error:
-        print(f"{executable}: error: {error}", file=sys.stderr)
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C, also while starting up
-    except SystemError as error:  # Ctrl-C inside a compiled (numba) call arrives as this
-        if not interrupted(error) and rclpy.ok():
-            raise
-    except Exception:
-        # rclpy's signal handler shuts the context down first; a callback already running
-        # then fails on its publisher ("publisher's context is invalid").
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with recording_interrupts() as interrupt:
+        rclpy.init(args=args)
+        node = None
+        try:
+            node = make_node()
+            rclpy.spin(node)
+        except (ParameterError, ParameterException) as error:
+            print(f"{executable}: error: {error}", file=sys.stderr)
+            sys.exit(2)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass  # Ctrl-C, also while starting up
+        except Exception as error:
+            # rclpy's signal handler shuts the context down first; a callback already running
+            # then fails on its publisher ("publisher's context is invalid"). Ctrl-C inside a
+            # compiled (numba) call arrives as a SystemError caused by the KeyboardInterrupt,
+            # and inside rclpy's take of a message as an error that hides it.
+            if rclpy.ok() and not interrupted(error) and not interrupt.is_set():
+                raise
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
