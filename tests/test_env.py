@@ -127,6 +127,22 @@ def test_success_steps_end_an_episode_after_that_many_successes_in_a_row() -> No
             CTRReachEnv(success_steps=bad)
 
 
+def _assert_off_keeps_the_papers_goals(**off_options) -> None:
+    """With a training goal option off (its default), goals are those of the paper's env,
+    draw for draw."""
+    default, off = CTRReachEnv(), CTRReachEnv(**off_options)
+    default.reset(seed=3)
+    off.reset(seed=3)
+    for _ in range(3):
+        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
+
+
+def _assert_fraction_is_checked(name: str) -> None:
+    for bad in (-0.1, 1.5, "0.5", True, None, float("nan")):
+        with pytest.raises(ValueError, match=name):
+            CTRReachEnv(**{name: bad})
+
+
 def test_near_goals_lie_within_their_radius_of_the_tip_and_are_off_by_default() -> None:
     near = CTRReachEnv(curriculum="constant", final_tolerance=0.002, near_goal_fraction=1.0,
                        near_goal_radius=1.5)
@@ -145,18 +161,34 @@ def test_near_goals_lie_within_their_radius_of_the_tip_and_are_off_by_default() 
         half.reset()
         far += np.linalg.norm(half.goal - tip) > 2.0 * half.goal_tolerance
     assert 8 <= far <= 32  # about half are workspace goals
-    # Off (the default), goals are those of the paper's env, draw for draw.
-    default, off = CTRReachEnv(), CTRReachEnv(near_goal_fraction=0.0)
-    default.reset(seed=3)
-    off.reset(seed=3)
-    for _ in range(3):
-        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
-    for bad in (-0.1, 1.5, "0.5", True, None, float("nan")):
-        with pytest.raises(ValueError, match="near_goal_fraction"):
-            CTRReachEnv(near_goal_fraction=bad)
+    _assert_off_keeps_the_papers_goals(near_goal_fraction=0.0)
+    _assert_fraction_is_checked("near_goal_fraction")
     for bad in (0, -1.0, float("inf"), "2"):
         with pytest.raises(ValueError, match="near_goal_radius"):
             CTRReachEnv(near_goal_radius=bad)
+
+
+def test_rim_goals_lie_farther_from_the_axis_and_are_off_by_default() -> None:
+    def lateral_goal_radii(env: CTRReachEnv, seed: int, episodes: int = 30) -> np.ndarray:
+        env.reset(seed=seed)
+        radii = []
+        for _ in range(episodes):
+            env.reset()
+            radii.append(np.hypot(*env.goal[:2]))
+            # the goal is still the tip of the joints it was drawn from
+            np.testing.assert_allclose(env.robot.forward(env.goal_joints).position, env.goal)
+        return np.array(radii)
+
+    uniform = lateral_goal_radii(CTRReachEnv(), seed=4)
+    rim = lateral_goal_radii(CTRReachEnv(rim_goal_fraction=1.0, rim_goal_draws=8), seed=4)
+    # The best of 8 draws: the 123.5 mm rim of the Table I robot's lateral reach.
+    assert np.median(rim) > np.median(uniform) and np.median(rim) > 0.118
+    assert rim.max() < 0.124
+    _assert_off_keeps_the_papers_goals(rim_goal_fraction=0.0, rim_goal_draws=8)
+    _assert_fraction_is_checked("rim_goal_fraction")
+    for bad in (1, 0, 2.0, "4", True):
+        with pytest.raises(ValueError, match="rim_goal_draws"):
+            CTRReachEnv(rim_goal_draws=bad)
 
 
 def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:

@@ -334,10 +334,13 @@ def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
      [("retry_failed_fraction", 1.0), ("retry_failed_fraction", -0.2),
       ("retry_failed_fraction", "often"), ("retry_failed_fraction", True),
       ("retry_failed_fraction", float("nan"))]),
+    ("rim_goal_fraction", {"rim_goal_fraction": 0.5, "rim_goal_draws": 8},
+     [("rim_goal_fraction", 1.5), ("rim_goal_fraction", "most"), ("rim_goal_draws", 1),
+      ("rim_goal_draws", 2.5), ("rim_goal_draws", True)]),
 ])
 def test_config_training_goal_options_train_only_and_are_validated(
         tmp_path: Path, fraction: str, good: dict, bad_values: list) -> None:
-    """Near goals and retried failed goals: training only (off by default and in every
+    """Near goals, retried failed goals and rim goals: training only (off by default and in every
     evaluation, which keeps Table II's goals), and a bad value names its key."""
     from config import ConfigError
 
@@ -888,6 +891,10 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     assert 0 <= summary["stalled_at_rest_at_a_limit"] <= summary["stalled_at_rest"]
     assert summary["succeeded_at_a_limit"] == sum(
         bool(episode["end_limits"]) for episode in episodes if episode["success"])
+    radius = summary["by_goal_radius"]
+    assert sum(radius["episodes"]) == 3 and sum(radius["far"]) == summary["far"]
+    assert sum(radius["mean_error_share_mm"]) == pytest.approx(
+        np.mean([episode["final_error_mm"] for episode in episodes]))
     noisy = tmp_path / "noisy.json"
     assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--noise", "paper",
                           "--json", str(noisy)]) == 0
@@ -929,6 +936,25 @@ def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
     assert summary["far_restarted"] == 3
     assert summary["jacobian_reached"] == sum(p["jacobian_success"] for p in probes)
     assert summary["policy_reached"] == sum(p["policy_success"] for p in probes)
+
+
+def test_diagnose_splits_episodes_by_the_goal_distance_from_the_axis() -> None:
+    import diagnose
+
+    rows = [{"goal_mm": [30.0, 40.0, 200.0], "final_error_mm": 0.5, "success": True},  # 50
+            {"goal_mm": [0.0, -120.0, 150.0], "final_error_mm": 30.0, "success": False},
+            {"goal_mm": [118.0, 0.0, 150.0], "final_error_mm": 0.9, "success": True},
+            {"goal_mm": [60.0, 0.0, 300.0], "final_error_mm": 2.0, "success": False}]
+    split = diagnose.by_goal_radius(rows, far_mm=15.0, edges_mm=(60.0, 118.0))
+    assert split["bands_mm"] == ["0-60", "60-118", ">= 118"]  # an edge opens the next band
+    assert split["episodes"] == [1, 1, 2]
+    assert split["success_rate"] == [1.0, 0.0, 0.5]
+    assert split["far"] == [0, 0, 1]
+    assert split["mean_error_share_mm"] == pytest.approx([0.125, 0.5, 7.725])
+    empty = diagnose.by_goal_radius(rows[:1], far_mm=15.0, edges_mm=(10.0,))
+    assert empty["episodes"] == [0, 1] and empty["success_rate"] == [None, 1.0]
+    with pytest.raises(ValueError, match="no episodes"):
+        diagnose.by_goal_radius([], far_mm=15.0)
 
 
 def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:

@@ -72,6 +72,10 @@ DEFAULT_ENV: dict[str, Any] = {
     # p in [0, 1): after a failed episode, that share of resets keeps its goal, so the next
     # episode starts again where the failure (a swing across the goal) ended (training only).
     "retry_failed_fraction": 0.0,
+    # p > 0: that share of goals is the one farthest from the robot's axis of rim_goal_draws
+    # sampled goals: more on the workspace's rim, where most far-off failures are (training only).
+    "rim_goal_fraction": 0.0,
+    "rim_goal_draws": 4,
 }
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
@@ -120,7 +124,7 @@ class TrainingConfig:
         robot judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
                     reward_on_true_tip=False, terminate_on_success=True, success_steps=1,
-                    near_goal_fraction=0.0, retry_failed_fraction=0.0)
+                    near_goal_fraction=0.0, retry_failed_fraction=0.0, rim_goal_fraction=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -213,6 +217,11 @@ def load_config(path: str | Path) -> TrainingConfig:
     retry = config.env["retry_failed_fraction"]
     if not _is_number(retry) or not 0.0 <= retry < 1.0:
         raise ConfigError(f"{path}: env: retry_failed_fraction must be a number in [0, 1)")
+    rim, draws = config.env["rim_goal_fraction"], config.env["rim_goal_draws"]
+    if not _is_number(rim) or not 0.0 <= rim <= 1.0:
+        raise ConfigError(f"{path}: env: rim_goal_fraction must be a number in [0, 1]")
+    if not _is_integer(draws) or draws < 2:
+        raise ConfigError(f"{path}: env: rim_goal_draws must be an integer >= 2")
     free, n_envs = config.algo["noise_free_envs"], config.algo["n_envs"]
     if not _is_integer(free) or not 0 <= free < n_envs:
         raise ConfigError(f"{path}: algo: noise_free_envs must be an integer in [0, n_envs), "

@@ -17,7 +17,10 @@ smallest error, the snaps, the goal and the final joints. The summary counts
 * for both, the mean cosine between consecutive actions over those steps (``-1``: the actor
   alternates between two opposite actions, a swing across the goal), and the bounds of
   eqs. 3-4 the final joints lie on (``Robot.extension_limits_at``; a stall at rest on one
-  pushes into it).
+  pushes into it);
+* by the goal's distance from the robot's axis (``GOAL_RADIUS_EDGES_MM``; the last band is
+  the rim of the workspace): episodes, success rate, far episodes and each band's share of
+  the mean error.
 
 With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
 critic at each stalled episode's last state: Q of the actor's action against the one-step
@@ -62,6 +65,9 @@ MOTION_WINDOW = 10  # last steps of an episode over which "still moving" is judg
 MOVING_PATH_MM = 1.0  # tip path over MOTION_WINDOW steps above which a stall is not at rest
 RESTART_STEPS = 150  # more steps from a far episode's last state (one episode's worth)
 ONE_STEP_OFFSETS_MM = (0.0, 1.0, 2.0, 5.0)  # goal distances of --one-step
+# Band edges of a goal's distance from the robot's axis (mm). The Table I robot reaches at
+# most about 123.5 mm sideways, and one goal in seven lies within 5.5 mm of that (118 mm on).
+GOAL_RADIUS_EDGES_MM = (60.0, 90.0, 110.0, 118.0)
 
 
 def critic_probe(model, env, observation: dict, action: np.ndarray,
@@ -233,6 +239,36 @@ def median_of(rows: list[dict], key: str) -> float | None:
     return float(np.median(values)) if values else None
 
 
+def by_goal_radius(rows: list[dict], far_mm: float,
+                   edges_mm: tuple[float, ...] = GOAL_RADIUS_EDGES_MM) -> dict:
+    """The episodes split by their goal's distance from the robot's axis (sqrt(x^2 + y^2)).
+
+    :param rows: episode rows (``goal_mm``, ``final_error_mm``, ``success``)
+    :param far_mm: final error above which an episode is far
+    :param edges_mm: increasing band edges (mm)
+    :return: ``bands_mm`` (labels), and per band ``episodes``, ``success_rate`` (None for an
+        empty band), ``far`` and ``mean_error_share_mm`` (its errors' sum over all episodes)
+    """
+    if not rows:
+        raise ValueError("no episodes to split")
+    radii = np.array([np.hypot(row["goal_mm"][0], row["goal_mm"][1]) for row in rows])
+    errors = np.array([row["final_error_mm"] for row in rows])
+    successes = np.array([row["success"] for row in rows], dtype=bool)
+    band = np.digitize(radii, edges_mm)  # 0 .. len(edges_mm)
+    bounds = (0.0, *edges_mm)
+    labels = [f"{low:g}-{high:g}" for low, high in zip(bounds[:-1], bounds[1:])]
+    labels.append(f">= {edges_mm[-1]:g}")
+    members = [band == index for index in range(len(labels))]
+    return {
+        "bands_mm": labels,
+        "episodes": [int(member.sum()) for member in members],
+        "success_rate": [float(successes[member].mean()) if member.any() else None
+                         for member in members],
+        "far": [int((errors[member] > far_mm).sum()) for member in members],
+        "mean_error_share_mm": [float(errors[member].sum() / len(rows)) for member in members],
+    }
+
+
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None, noise: str | None = None,
              goal_distance_limit: float | None = None, restart_far: bool = False,
@@ -273,6 +309,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "succeeded_at_a_limit": sum(bool(row["end_limits"]) for row in rows if row["success"]),
         "stalled_median_end_action_cosine": median_of(stalled, "end_action_cosine"),
         "far_median_end_action_cosine": median_of(far, "end_action_cosine"),
+        "by_goal_radius": by_goal_radius(rows, far_mm),
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:

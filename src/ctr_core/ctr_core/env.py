@@ -99,6 +99,10 @@ class CTRReachEnv(gym.Env):
     failure ended in (the robot always starts where the last episode left it). The
     deterministic policy fails by swinging back and forth across a goal it cannot settle on;
     with exploration noise such states are rare in training, and a retry gives them episodes.
+    Training option ``rim_goal_fraction=p``: that share of the sampled goals is instead the
+    tip farthest from the robot's axis (largest sqrt(x^2 + y^2)) among ``rim_goal_draws``
+    uniformly sampled ones: more goals on the rim of the workspace, where the tubes are at
+    their bounds and the deterministic policy fails most often.
 
     ## Arguments
     ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
@@ -109,7 +113,8 @@ class CTRReachEnv(gym.Env):
     ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
     ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
     ``success_steps`` (1), ``near_goal_fraction`` (0), ``near_goal_radius`` (2 tolerances),
-    ``retry_failed_fraction`` (0, below 1), ``robot_file`` or ``robot``.
+    ``retry_failed_fraction`` (0, below 1), ``rim_goal_fraction`` (0), ``rim_goal_draws`` (4),
+    ``robot_file`` or ``robot``.
 
     ## Version History
     * v0: initial version.
@@ -136,6 +141,8 @@ class CTRReachEnv(gym.Env):
         near_goal_fraction: float = 0.0,
         near_goal_radius: float = 2.0,
         retry_failed_fraction: float = 0.0,
+        rim_goal_fraction: float = 0.0,
+        rim_goal_draws: int = 4,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
@@ -172,6 +179,12 @@ class CTRReachEnv(gym.Env):
                                                      retry_failed_fraction, 0.0, maximum=1.0)
         if self.retry_failed_fraction >= 1.0:  # an unreachable state would retry forever
             raise ValueError(f"retry_failed_fraction must be below 1, got {retry_failed_fraction}")
+        self.rim_goal_fraction = _checked_number("rim_goal_fraction", rim_goal_fraction, 0.0,
+                                                 maximum=1.0)
+        if (isinstance(rim_goal_draws, (bool, np.bool_))
+                or not isinstance(rim_goal_draws, (int, np.integer)) or rim_goal_draws < 2):
+            raise ValueError(f"rim_goal_draws must be an integer >= 2, got {rim_goal_draws!r}")
+        self.rim_goal_draws = int(rim_goal_draws)
         self._success_streak = 0
         # Whether the last step succeeded; None before the episode's first step.
         self._last_step_succeeded: bool | None = None
@@ -258,6 +271,11 @@ class CTRReachEnv(gym.Env):
             self.goal = state.position + distance * direction
             return
         result = self.robot.sample_tip(self.np_random)
+        # Drawn only when rim goals are on, as near goals.
+        if self.rim_goal_fraction > 0.0 and self.np_random.random() < self.rim_goal_fraction:
+            others = [self.robot.sample_tip(self.np_random)
+                      for _ in range(self.rim_goal_draws - 1)]
+            result = max([result, *others], key=lambda tip: math.hypot(*tip.position[:2]))
         self.goal_joints = result.joints.copy()
         self.goal = result.position.copy()
 
