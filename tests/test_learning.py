@@ -781,6 +781,31 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
             evaluate.main(["--policy", str(policy), "--episodes", "3", *bad])
 
 
+def test_evaluate_judges_success_at_the_goal_tolerance_it_is_given(smoke_run: Path,
+                                                                   tmp_path: Path) -> None:
+    import evaluate
+    from ctr_core.evaluation import run_episodes
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)  # trained to 1 mm
+    out = tmp_path / "wide.json"
+    assert evaluate.main(["--policy", str(policy), "--episodes", "3", "--seed", "1",
+                          "--goal-tolerance", "0.5", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["goal_tolerance_mm"] == pytest.approx(500.0)
+    # The env judges and shows 0.5 m: the same figures as running it there by hand.
+    runtime = PolicyRuntime.load(policy)
+    env = gym.make(ctr_core.ENV_ID, **{**runtime.env_kwargs(), "final_tolerance": 0.5})
+    expected = run_episodes(env, runtime.act, 3, 1)
+    assert figures["success_rate"] == expected["success_rate"]
+    assert figures["mean_error_mm"] == pytest.approx(expected["mean_error_mm"], rel=1e-12)
+    for bad in ("0", "-0.001", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            evaluate.main(["--policy", str(policy), "--episodes", "3", "--goal-tolerance", bad])
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        evaluate.evaluate(policy, 3, 1, None, goal_tolerance=0.0)
+
+
 def test_failure_bands_split_failed_episodes_and_their_share_of_the_mean() -> None:
     import evaluate
 
@@ -895,6 +920,11 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
     assert sum(radius["episodes"]) == 3 and sum(radius["far"]) == summary["far"]
     assert sum(radius["mean_error_share_mm"]) == pytest.approx(
         np.mean([episode["final_error_mm"] for episode in episodes]))
+    landings = summary["success_landings"]
+    assert landings["successes"] == successes
+    for episode in episodes:  # a success's last step began outside the tolerance
+        start = episode["entered_from_mm"]
+        assert (start is None) or (episode["success"] and start > 1.0)
     noisy = tmp_path / "noisy.json"
     assert diagnose.main(["--policy", str(policy), "--episodes", "2", "--noise", "paper",
                           "--json", str(noisy)]) == 0
@@ -955,6 +985,30 @@ def test_diagnose_splits_episodes_by_the_goal_distance_from_the_axis() -> None:
     assert empty["episodes"] == [0, 1] and empty["success_rate"] == [None, 1.0]
     with pytest.raises(ValueError, match="no episodes"):
         diagnose.by_goal_radius([], far_mm=15.0)
+
+
+def test_diagnose_reports_where_successes_land_by_where_their_last_step_began() -> None:
+    import diagnose
+
+    rows = [{"final_error_mm": 0.8, "success": True, "entered_from_mm": 1.5},
+            {"final_error_mm": 0.2, "success": True, "entered_from_mm": 3.0},
+            {"final_error_mm": 0.6, "success": True, "entered_from_mm": 1.9},
+            {"final_error_mm": 0.4, "success": True, "entered_from_mm": None},  # first step
+            {"final_error_mm": 30.0, "success": False, "entered_from_mm": None}]
+    landings = diagnose.success_landings(rows, tolerance_mm=1.0, edges_mm=(2.0, 4.0))
+    assert landings["successes"] == 4
+    assert landings["mean_final_error_mm"] == pytest.approx(0.5)
+    assert landings["median_final_error_mm"] == pytest.approx(0.5)
+    assert landings["mean_error_share_mm"] == pytest.approx(2.0 / 5)
+    assert landings["uniform_mean_mm"] == pytest.approx(0.75)
+    assert landings["entered_from_bands_mm"] == ["1-2", "2-4", ">= 4"]
+    assert landings["entered"] == [2, 1, 0]  # the first-step success has no step before
+    assert landings["mean_final_error_mm_by_band"] == pytest.approx([0.7, 0.2, None])
+    failed = diagnose.success_landings(rows[-1:], tolerance_mm=1.0)
+    assert failed["successes"] == 0 and failed["mean_final_error_mm"] is None
+    assert failed["entered"] == [0, 0, 0, 0]
+    with pytest.raises(ValueError, match="no episodes"):
+        diagnose.success_landings([], tolerance_mm=1.0)
 
 
 def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:

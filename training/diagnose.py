@@ -20,7 +20,11 @@ smallest error, the snaps, the goal and the final joints. The summary counts
   pushes into it);
 * by the goal's distance from the robot's axis (``GOAL_RADIUS_EDGES_MM``; the last band is
   the rim of the workspace): episodes, success rate, far episodes and each band's share of
-  the mean error.
+  the mean error;
+* how the **successes** end: an episode ends at the first step within the tolerance, so its
+  error is where that step lands. Their mean and median, their share of the mean error, and
+  the mean landing by the error one step before (``ENTRY_EDGES_MM``). A landing spread
+  uniformly over the tolerance ball would average 0.75 of the tolerance.
 
 With ``--model`` (the SB3 ``model.zip`` the policy was exported from) it also probes the
 critic at each stalled episode's last state: Q of the actor's action against the one-step
@@ -68,6 +72,8 @@ ONE_STEP_OFFSETS_MM = (0.0, 1.0, 2.0, 5.0)  # goal distances of --one-step
 # Band edges of a goal's distance from the robot's axis (mm). The Table I robot reaches at
 # most about 123.5 mm sideways, and one goal in seven lies within 5.5 mm of that (118 mm on).
 GOAL_RADIUS_EDGES_MM = (60.0, 90.0, 110.0, 118.0)
+# Band edges of a success's error one step before it entered the tolerance (mm).
+ENTRY_EDGES_MM = (2.0, 4.0, 8.0)
 
 
 def critic_probe(model, env, observation: dict, action: np.ndarray,
@@ -131,6 +137,9 @@ class EpisodeRows:
         errors = self._errors
         row = {"episode": episode, "final_error_mm": errors[-1], "min_error_mm": min(errors),
                "snaps": self._snaps, "success": bool(info["is_success"]),
+               # where the last step began, for a success not at its first step
+               "entered_from_mm": errors[-2] if info["is_success"] and len(errors) > 1
+               else None,
                "goal_mm": (self.env.goal * 1e3).round(1).tolist(),
                "final_joints": self.env.joints.round(4).tolist(),
                **end_motion(self._tips, self._joints),
@@ -239,6 +248,17 @@ def median_of(rows: list[dict], key: str) -> float | None:
     return float(np.median(values)) if values else None
 
 
+def bands(values: np.ndarray, edges: tuple[float, ...],
+          low: float) -> tuple[list[str], list[np.ndarray]]:
+    """Labels and member masks of ``values`` split at increasing ``edges`` (an edge opens the
+    next band): ``low-e1``, ..., ``>= e_last``."""
+    index = np.digitize(values, edges)  # 0 .. len(edges)
+    bounds = (low, *edges)
+    labels = [f"{lower:g}-{upper:g}" for lower, upper in zip(bounds[:-1], bounds[1:])]
+    labels.append(f">= {edges[-1]:g}")
+    return labels, [index == band for band in range(len(labels))]
+
+
 def by_goal_radius(rows: list[dict], far_mm: float,
                    edges_mm: tuple[float, ...] = GOAL_RADIUS_EDGES_MM) -> dict:
     """The episodes split by their goal's distance from the robot's axis (sqrt(x^2 + y^2)).
@@ -254,11 +274,7 @@ def by_goal_radius(rows: list[dict], far_mm: float,
     radii = np.array([np.hypot(row["goal_mm"][0], row["goal_mm"][1]) for row in rows])
     errors = np.array([row["final_error_mm"] for row in rows])
     successes = np.array([row["success"] for row in rows], dtype=bool)
-    band = np.digitize(radii, edges_mm)  # 0 .. len(edges_mm)
-    bounds = (0.0, *edges_mm)
-    labels = [f"{low:g}-{high:g}" for low, high in zip(bounds[:-1], bounds[1:])]
-    labels.append(f">= {edges_mm[-1]:g}")
-    members = [band == index for index in range(len(labels))]
+    labels, members = bands(radii, edges_mm, low=0.0)
     return {
         "bands_mm": labels,
         "episodes": [int(member.sum()) for member in members],
@@ -266,6 +282,39 @@ def by_goal_radius(rows: list[dict], far_mm: float,
                          for member in members],
         "far": [int((errors[member] > far_mm).sum()) for member in members],
         "mean_error_share_mm": [float(errors[member].sum() / len(rows)) for member in members],
+    }
+
+
+def success_landings(rows: list[dict], tolerance_mm: float,
+                     edges_mm: tuple[float, ...] = ENTRY_EDGES_MM) -> dict:
+    """Where the successful episodes end: the landing of the step that entered the tolerance.
+
+    :param rows: episode rows (``final_error_mm``, ``success``, ``entered_from_mm``)
+    :param tolerance_mm: the goal tolerance, the lower bound of the first entry band
+    :param edges_mm: increasing band edges of the error one step before (mm)
+    :return: ``successes``, their ``mean_final_error_mm`` and ``median_final_error_mm`` (None
+        without successes), ``mean_error_share_mm`` (their errors' sum over all episodes),
+        ``uniform_mean_mm`` (0.75 of the tolerance), and by the error one step before
+        (successes at their first step left out): ``entered_from_bands_mm``, ``entered``
+        and ``mean_final_error_mm_by_band`` (None for an empty band)
+    """
+    if not rows:
+        raise ValueError("no episodes to split")
+    landings = np.array([row["final_error_mm"] for row in rows if row["success"]])
+    entered = [row for row in rows if row["success"] and row["entered_from_mm"] is not None]
+    starts = np.array([row["entered_from_mm"] for row in entered])
+    ends = np.array([row["final_error_mm"] for row in entered])
+    labels, members = bands(starts, edges_mm, low=tolerance_mm)
+    return {
+        "successes": int(landings.size),
+        "mean_final_error_mm": float(landings.mean()) if landings.size else None,
+        "median_final_error_mm": float(np.median(landings)) if landings.size else None,
+        "mean_error_share_mm": float(landings.sum() / len(rows)),
+        "uniform_mean_mm": 0.75 * tolerance_mm,
+        "entered_from_bands_mm": labels,
+        "entered": [int(member.sum()) for member in members],
+        "mean_final_error_mm_by_band": [float(ends[member].mean()) if member.any() else None
+                                        for member in members],
     }
 
 
@@ -310,6 +359,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "stalled_median_end_action_cosine": median_of(stalled, "end_action_cosine"),
         "far_median_end_action_cosine": median_of(far, "end_action_cosine"),
         "by_goal_radius": by_goal_radius(rows, far_mm),
+        "success_landings": success_landings(rows, runtime.goal_tolerance * 1e3),
     }
     probed = [row["critic"] for row in stalled if "critic" in row]
     if probed:

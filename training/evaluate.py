@@ -15,6 +15,10 @@ a 1 mm tolerance.
 ``--action-scale F`` multiplies every action of the actor (as ``follow_path.py``'s): a
 diagnostic of whether a lower gain would settle more episodes, not a deployment setting.
 
+``--goal-tolerance M`` judges success at M metres instead of the policy's own tolerance (the
+env also shows M in the observation, as in training): Table II's 1 mm for a policy trained to
+a tighter one.
+
 The figures also split the failed episodes by final error (``failures``): near misses, stalls
 and far-off episodes (``diagnose.py``'s 15 mm), with each band's share of the mean error.
 """
@@ -31,6 +35,7 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
+from ctr_core.parameters import ParameterError, real
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
 
@@ -85,7 +90,7 @@ def add_action_scale_option(parser: argparse.ArgumentParser) -> None:
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
              resample_start: bool = False, max_episode_steps: int = 150,
              controller: str = "policy", goal_distance_limit: float | None = None,
-             action_scale: float = 1.0) -> dict:
+             action_scale: float = 1.0, goal_tolerance: float | None = None) -> dict:
     """Table II figures of ``policy`` (or of the jacobian baseline) on ``episodes`` episodes.
 
     :param policy: exported policy folder; with ``controller="jacobian"`` optional (its step
@@ -93,7 +98,10 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     :param controller: ``policy`` or ``jacobian``
     :param goal_distance_limit: the policy's goal distance limit (m; 0: none; None: its own)
     :param action_scale: factor on every action of the policy (a diagnostic; 1: none)
+    :param goal_tolerance: success tolerance (m); None: the policy's own (the baseline: 1 mm)
     """
+    if goal_tolerance is not None:  # checked before anything is loaded
+        goal_tolerance = real("goal_tolerance", goal_tolerance, 0.0, strict=True)
     robot = ctr_core.load_robot()
     if policy is not None:
         runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
@@ -103,6 +111,8 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
         raise ValueError("the policy controller needs a policy folder")
     else:
         env_kwargs = {"curriculum": "constant", "final_tolerance": 1e-3, "substeps": 10}
+    if goal_tolerance is not None:
+        env_kwargs["final_tolerance"] = goal_tolerance
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps, noise=noise,
                    resample_start=resample_start, robot=robot, **env_kwargs)
     if controller == "jacobian":
@@ -154,6 +164,14 @@ def jacobian_policy(env, robot):
     return act
 
 
+def positive_metres(text: str) -> float:
+    """``argparse`` type of a length in metres: finite and above zero."""
+    try:
+        return real("M", text, 0.0, strict=True)
+    except ParameterError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -167,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="start each episode from uniformly sampled joints")
     add_goal_distance_limit_option(parser)
     add_action_scale_option(parser)
+    parser.add_argument("--goal-tolerance", type=positive_metres, metavar="M",
+                        help="judge success at M metres (default: the policy's tolerance)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -180,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
                            None if args.noise == "none" else args.noise, args.resample_start,
                            controller=args.controller,
                            goal_distance_limit=args.goal_distance_limit,
-                           action_scale=args.action_scale)
+                           action_scale=args.action_scale,
+                           goal_tolerance=args.goal_tolerance)
     except PolicyLoadError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
