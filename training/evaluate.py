@@ -35,7 +35,7 @@ import numpy as np
 
 import ctr_core
 from ctr_core.evaluation import run_episodes
-from ctr_core.parameters import ParameterError, real
+from ctr_core.parameters import real, real_option
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
 
@@ -164,14 +164,6 @@ def jacobian_policy(env, robot):
     return act
 
 
-def positive_metres(text: str) -> float:
-    """``argparse`` type of a length in metres: finite and above zero."""
-    try:
-        return real("M", text, 0.0, strict=True)
-    except ParameterError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -185,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="start each episode from uniformly sampled joints")
     add_goal_distance_limit_option(parser)
     add_action_scale_option(parser)
-    parser.add_argument("--goal-tolerance", type=positive_metres, metavar="M",
+    parser.add_argument("--goal-tolerance", type=real_option("M", 0.0, strict=True),
+                        metavar="M",
                         help="judge success at M metres (default: the policy's tolerance)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args(argv)

@@ -3,8 +3,9 @@ the error, so that a node can exit with one clear line. ROS-free: callers pass p
 
 from __future__ import annotations
 
+import argparse
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -33,6 +34,20 @@ def real(name: str, value: Any, minimum: float | None = None, strict: bool = Fal
     if maximum is not None and number > maximum:
         raise ParameterError(f"{name} must be <= {maximum:g}, got {value!r}")
     return number
+
+
+def real_option(name: str, minimum: float | None = None,
+                strict: bool = False) -> Callable[[str], float]:
+    """An ``argparse`` ``type`` that checks a command-line number as :func:`real` does and
+    turns its error into a usage error."""
+
+    def parse(text: str) -> float:
+        try:
+            return real(name, text, minimum, strict)
+        except ParameterError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    return parse
 
 
 def integer(name: str, value: Any, minimum: int | None = None) -> int:

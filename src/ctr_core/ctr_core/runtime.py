@@ -19,7 +19,7 @@ import numpy as np
 from ctr_core.joints import Representation
 from ctr_core.observation import (POLICY_INPUT_SIZE, InputScaling, check_goal_distance_limit,
                                   policy_input)
-from ctr_core.parameters import ParameterError, real
+from ctr_core.parameters import real_option
 from ctr_core.simulation import StepLimits
 
 FORMAT = "ctr-ddpg-actor"
@@ -64,14 +64,7 @@ def add_goal_distance_limit_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--goal-distance-limit M`` to a script that runs a policy: the override that
     :meth:`PolicyRuntime.load` takes (absent: the policy's own; 0: no limit); a negative or
     non-finite value is a usage error."""
-
-    def metres(text: str) -> float:
-        try:
-            return real("M", text, 0.0)
-        except ParameterError as error:
-            raise argparse.ArgumentTypeError(str(error)) from None
-
-    parser.add_argument("--goal-distance-limit", type=metres, metavar="M",
+    parser.add_argument("--goal-distance-limit", type=real_option("M", 0.0), metavar="M",
                         help="farthest goal the actor is shown (m; 0: no limit); default: "
                              "the policy's own (policy.json)")
 
