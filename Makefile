@@ -41,7 +41,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 NODE_PACKAGES := ctr_ros_util ctr_sim_node ctr_trajectory_node ctr_policy_node ctr_bringup
 
 setup: $(STAMPS)/requirements $(STAMPS)/ctr_interfaces $(STAMPS)/ctr_core \
-	$(NODE_PACKAGES:%=$(STAMPS)/%)
+	$(NODE_PACKAGES:%=$(STAMPS)/%) $(STAMPS)/kernels
 
 # --- the virtual environment -------------------------------------------------------------
 $(STAMPS)/venv:
@@ -91,6 +91,12 @@ $(STAMPS)/ctr_interfaces: $(STAMPS)/requirements $(IFACE_SRC) tools/fix_rosidl_p
 # --- ctr_core: plain Python, installed editable (source edits need no reinstall) -----------
 $(STAMPS)/ctr_core: $(STAMPS)/requirements $(CORE_META)
 	$(VPY) -m pip install --quiet --no-deps --editable $(CORE_DIR)
+	@touch $@
+
+# --- the model's numba kernels, compiled into the on-disk cache beside ctr_core's source, so
+# that no node start-up, test or demo spends a minute compiling them (about 50 s here).
+$(STAMPS)/kernels: $(STAMPS)/ctr_core $(CORE_DIR)/ctr_core/_solver.py $(CORE_DIR)/ctr_core/robot.py
+	$(VPY) -m ctr_core.kernels
 	@touch $@
 
 # --- the ROS node packages (ament_python): editable, so their console scripts land in

@@ -13,7 +13,7 @@ the circle, policy node at 100 Hz). A probe node in this process records the top
   tip_pose a command was computed from to the command's stamp (one clock: same machine);
 * step time: ``/ctr/status`` ``step_time``, the controller's compute time per step;
 * tracking error: the true tip at the end of each goal's period against the goal
-  (``ctr_core.evaluation.segment_tracking_errors``), after ``--settle`` seconds of approach.
+  (``ctr_core.trajectories.segment_tracking_errors``), after ``--settle`` seconds of approach.
 
 Targets (issue 6): >= 100 Hz loop, policy step p99 <= 5 ms.
 """
@@ -36,7 +36,7 @@ def run(controller: str, seconds: float, settle: float, policy: str | None) -> d
     from geometry_msgs.msg import PointStamped, PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from ctr_core.evaluation import segment_tracking_errors
+    from ctr_core.trajectories import segment_tracking_errors
     from ctr_interfaces.msg import ControllerStatus, JointDelta
 
     reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -91,7 +91,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=40.0)
     parser.add_argument("--settle", type=float, default=8.0)
-    parser.add_argument("--policy", default=None, help="policy directory (default: shipped)")
+    parser.add_argument("--policy", default=None, help="a shipped policy's name or a policy "
+                        "directory (default: the node's own)")
     parser.add_argument("--controllers", nargs="+", default=["policy", "jacobian"],
                         choices=["policy", "jacobian"])
     parser.add_argument("--json", type=Path, default=None, help="write the rows here")

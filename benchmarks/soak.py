@@ -336,15 +336,15 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ctr_core.runtime import default_policy_path
+    from ctr_core.runtime import DEFAULT_POLICY, PolicyLoadError, resolve_policy
 
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, default=10.0, help="soak duration (min)")
     parser.add_argument("--controller", choices=("jacobian", "policy"), default="jacobian")
-    parser.add_argument("--policy", type=Path, default=None,
-                        help="exported policy for --controller policy (default: the shipped "
-                             "ego_decay_robust)")
+    parser.add_argument("--policy", default=DEFAULT_POLICY,
+                        help="--controller policy: a shipped policy's name or an exported "
+                             f"policy directory (default: {DEFAULT_POLICY})")
     parser.add_argument("--sample-s", type=float, default=30.0,
                         help="seconds between rate and memory samples")
     parser.add_argument("--flood-s", type=float, default=30.0,
@@ -358,10 +358,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--minutes and --sample-s must be > 0, --flood-s >= 0")
     policy = None
     if args.controller == "policy":
-        policy = args.policy or default_policy_path()
-        if not policy.is_dir():
-            parser.error(f"--controller policy: no exported policy at {policy}")
-        policy = str(policy)
+        try:
+            policy = str(resolve_policy(args.policy))
+        except PolicyLoadError as error:
+            parser.error(f"--controller policy: {error}")
     return soak(args.minutes, args.controller, policy, args.sample_s, args.flood_s)
 
 

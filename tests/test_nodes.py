@@ -1,6 +1,7 @@
-"""The ROS nodes as separate processes: sim node state and commands, trajectory goals (startup
-errors: tests/reliability/test_startup_errors.py). Each test waits for log lines or messages,
-never on sleeps alone."""
+"""The ROS nodes as separate processes: sim node state and commands, trajectory goals, the policy
+node's status before any measurement and its /clicked_point goals (startup errors:
+tests/reliability/test_startup_errors.py; the reach action: tests/test_reach_action.py). Each
+test waits for log lines or messages, never on sleeps alone."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from visualization_msgs.msg import MarkerArray
 import ctr_core
 from ctr_core.joints import JOINT_NAMES, joints_from_named
 from ctr_core.simulation import SimulatedRobot, StepLimits
-from ctr_interfaces.msg import JointDelta
+from ctr_interfaces.msg import ControllerStatus, JointDelta
 from ctr_interfaces.srv import Reset
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -51,6 +52,13 @@ def _newer(probe: TopicProbe, topic: str, time: Time):
     had done by then)."""
     return probe.wait_for_messages(
         topic, condition=lambda m: Time.from_msg(m.header.stamp) > time)[0]
+
+
+def _goal_message(goal: np.ndarray) -> PointStamped:
+    message = PointStamped()
+    message.header.frame_id = "ctr_base"
+    message.point.x, message.point.y, message.point.z = (float(v) for v in goal)
+    return message
 
 
 def _counters(message: DiagnosticArray) -> dict[str, int]:
@@ -184,3 +192,32 @@ def test_trajectory_goals_lie_on_the_path(path: str) -> None:
         steps = np.diff(indices) % 8
         assert np.all(steps <= 1) and np.any(steps == 1)
         node.stop()
+
+
+def test_status_before_any_measurement_and_clicked_point_goals() -> None:
+    # A policy node alone: no sim, so no measurement ever arrives.
+    with NodeProcess([executable("ctr_policy_node"), "--ros-args", "-r",
+                      "__node:=lonely_policy_node"]) as policy, TopicProbe() as probe:
+        policy.wait_for("waiting for a goal", timeout=60.0)
+        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
+        first = probe.wait_for_messages("/ctr/status", timeout=60.0)[0]
+        assert not first.has_measurement and not first.has_goal and not first.success
+        assert all(math.isnan(v) for v in (first.tip.x, first.tip.y, first.tip.z, first.error,
+                                           first.goal.x))
+        # RViz's Publish Point tool: a goal on /clicked_point is taken like one on /ctr/goal.
+        clicked = probe.publisher("/clicked_point", PointStamped, RELIABLE)
+        clicked.publish(_goal_message(np.array([0.05, 0.0, 0.2])))
+        status = probe.wait_for_messages("/ctr/status", timeout=60.0,
+                                         condition=lambda m: m.has_goal)[0]
+        assert (status.goal.x, status.goal.y, status.goal.z) == (0.05, 0.0, 0.2)
+        assert not status.has_measurement and math.isnan(status.error) and not status.success
+        assert policy.stop() == 0, policy.output
+    with NodeProcess([executable("ctr_policy_node"), "--ros-args", "-p",
+                      "clicked_point_goals:=false"]) as policy, TopicProbe() as probe:
+        policy.wait_for("waiting for a goal", timeout=60.0)
+        deadline = time.monotonic() + 60.0
+        while probe.node.count_subscribers("/ctr/goal") < 1:  # discovered
+            assert time.monotonic() < deadline, "the policy node's /ctr/goal never appeared"
+            time.sleep(0.05)
+        assert probe.node.count_subscribers("/clicked_point") == 0
+        assert policy.stop() == 0, policy.output

@@ -18,7 +18,6 @@ from rosutil import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.joints import joints_from_named
-from ctr_core.runtime import default_policy_path
 from ctr_interfaces.msg import ControllerStatus
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -63,15 +62,13 @@ def test_jacobian_baseline_reaches_a_goal() -> None:
     _reach(["policy.controller:=jacobian"], _reachable_goal(11), timeout=60)
 
 
-@pytest.mark.skipif(not default_policy_path("ego_decay").is_dir(),
-                    reason="training/policies/ego_decay is not shipped yet")
 def test_shipped_policy_reaches_a_goal() -> None:
     # The plumbing, not the figures (those are evaluate.py's): the shipped policy, loaded by
     # the node, drives the robot to a goal it reaches in the env from full extension (goal 15:
     # 0.19 mm after 23 steps at 3 mm; it misses some goals, success 0.842 at 1 mm, goal 12
     # among them). 3 mm (also the policy's tolerance input) leaves margin for the ROS loop,
     # whose measurements are not in lockstep with its commands as the env's are.
-    _reach([f"policy.policy:={default_policy_path('ego_decay')}", "policy.goal_tolerance:=0.003"],
+    _reach(["policy.policy:=ego_decay", "policy.goal_tolerance:=0.003"],
            _reachable_goal(15), timeout=60, tolerance=3e-3)
 
 
@@ -82,7 +79,7 @@ def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
     # default 0.2 s: the loop runs in real time, and on a loaded machine (a CI run beside a
     # training run: 14.5 mm) too few steps fitted in 0.2 s.
     with NodeProcess([sys.executable, "-m", "ctr_bringup.demo", "--out", str(out),
-                      "--duration", "30", "--settle", "6", "--controller", "jacobian",
+                      "--duration", "30", "--settle", "6", "controller:=jacobian",
                       "sim.extension_noise_std:=0.0", "sim.rotation_noise_std:=0.0",
                       "trajectory.period_s:=0.5"]) as demo:
         assert demo.process.wait(timeout=180) == 0, demo.output

@@ -1,6 +1,6 @@
 """Where a reaching policy fails: the Table II episodes of ``evaluate.py``, one by one.
 
-    .venv/bin/python training/diagnose.py --policy training/policies/ego_decay \
+    .venv/bin/python training/diagnose.py --policy ego_decay \
         [--episodes 150] [--seed 0] [--noise paper] [--far-mm 15] [--low-z-mm 80] \
         [--model MODEL.zip --config RUN/config.yaml] [--restart-far] [--one-step N]
         [--json FILE]
@@ -392,7 +392,9 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", type=Path, required=True, help="exported policy folder")
+    parser.add_argument("--policy", required=True,
+                        help="a shipped policy's name (ego_decay, ego_decay_robust) or an "
+                             "exported policy folder")
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none",

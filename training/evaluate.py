@@ -1,6 +1,6 @@
 """Evaluate an exported policy on CTRReach-v0 (Table II row): final error and success rate.
 
-    .venv/bin/python training/evaluate.py --policy training/policies/ego_decay \
+    .venv/bin/python training/evaluate.py --policy ego_decay \
         --episodes 1000 --seed 0 [--noise paper] [--json FILE]
 
 Each episode: start where the previous one ended (uniformly sampled valid joints with
@@ -167,7 +167,8 @@ def jacobian_policy(env, robot):
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", type=Path, help="exported policy folder (required for "
+    parser.add_argument("--policy", help="a shipped policy's name (ego_decay, "
+                        "ego_decay_robust) or an exported policy folder (required for "
                         "the policy controller)")
     parser.add_argument("--controller", choices=["policy", "jacobian"], default="policy")
     parser.add_argument("--episodes", type=int, default=1000)

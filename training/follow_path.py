@@ -2,7 +2,7 @@
 every 20 steps with no success feedback; prints the mean tracking error and plots desired vs
 achieved.
 
-    .venv/bin/python training/follow_path.py --policy training/policies/ego_decay --path circle \
+    .venv/bin/python training/follow_path.py --policy ego_decay --path circle \
         [--center 0.10,0,0.25 --radius 0.02 | --start X,Y,Z --end X,Y,Z] [--noise paper] \
         [--json FILE] [--plot FILE.png] [--action-scale 0.5]
 
@@ -72,7 +72,9 @@ def plot(result: dict, path: Path, title: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", type=Path, required=True)
+    parser.add_argument("--policy", required=True,
+                        help="a shipped policy's name (ego_decay, ego_decay_robust) or an "
+                             "exported policy folder")
     parser.add_argument("--path", choices=["line", "circle"], default="circle")
     parser.add_argument("--center", type=point, default=trajectories.DEFAULT_CIRCLE_CENTER)
     parser.add_argument("--radius", type=float, default=trajectories.DEFAULT_CIRCLE_RADIUS)

@@ -8,10 +8,19 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ctr_core</exec_depend>
+  <!-- the recorder imports the recorded message classes by name -->
   <exec_depend>ctr_interfaces</exec_depend>
+  <!-- started by the launch file and ctr_launch -->
   <exec_depend>ctr_sim_node</exec_depend>
   <exec_depend>ctr_policy_node</exec_depend>
   <exec_depend>ctr_trajectory_node</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -9,10 +9,16 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <!-- numba compiles the np.linalg calls of _solver.py against SciPy's LAPACK -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- numba and gymnasium have no rosdep keys for every platform: install them with pip
-       (requirements.txt at the repository root). -->
+  <!-- the plots of demo.py -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- pip: safetensors (no rosdep key; requirements.txt at the repository root pins them) -->
+  <!-- Training-only extras, not needed at run time (see TRAINING_ONLY_CTR_CORE_MODULES in
+       tests/test_manifests.py): torch stable-baselines3 gymnasium tensorboard; install them
+       from requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

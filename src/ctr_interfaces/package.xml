@@ -13,6 +13,9 @@
 
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
+  <!-- action/Reach.action: its time limit, and the goal and status types of every action -->
+  <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

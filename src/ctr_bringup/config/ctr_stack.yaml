@@ -37,12 +37,13 @@ ctr_trajectory_node:
 ctr_policy_node:
   ros__parameters:
     controller: policy             # policy | jacobian
-    policy: ""                     # empty: training/policies/ego_decay_robust
+    policy: ego_decay_robust       # a shipped policy (ego_decay_robust | ego_decay) or a directory
     representation: ""             # policy only: required representation; empty: the policy's
     goal_tolerance: 0.001
     rate_hz: 100.0
     robot_file: ""
     frame_id: ctr_base
+    clicked_point_goals: true      # also take goals from /clicked_point (RViz Publish Point)
     damping: 0.001                 # jacobian only
     gain: 0.5
     max_extension_step: 0.001

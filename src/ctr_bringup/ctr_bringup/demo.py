@@ -1,7 +1,8 @@
 """``make demo``: the closed loop on a circle, recorded, then measured from the bag.
 
 Runs the stack with ``ctr_launch`` for ``--duration`` seconds: the sim with the paper's noise,
-the policy node with the shipped robust ego-decay policy (or ``--controller jacobian``), the
+the policy node with the shipped robust ego-decay policy (or ``policy:=NAME_OR_DIR``, or
+``controller:=jacobian``: every ``ctr_launch`` argument and override is passed on), the
 trajectory node on the default circle, and the recorder. Then it reads the bag back and
 computes the tracking error from ``/ctr/tip_pose_true`` against ``/ctr/goal``, as
 ``training/follow_path.py`` does: for every goal, the true tip at the end of its period.
@@ -24,8 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ctr_bringup import launcher
-from ctr_core.baseline import CONTROLLERS
-from ctr_core.evaluation import segment_tracking_errors
+from ctr_core.trajectories import segment_tracking_errors
 
 
 def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -87,14 +87,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=45.0, help="run time (s)")
     parser.add_argument("--settle", type=float, default=8.0,
                         help="approach time after the first command, not counted (s)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="policy")
-    parser.add_argument("overrides", nargs="*", metavar="NODE.PARAM:=VALUE",
-                        help="more ctr_launch overrides")
+    parser.add_argument("arguments", nargs="*", metavar="ARGUMENT:=VALUE|NODE.PARAM:=VALUE",
+                        help="ctr_launch arguments and overrides, e.g. controller:=jacobian, "
+                             "policy:=ego_decay")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     arguments = build_parser().parse_args(argv)
+    try:
+        launch, _ = launcher.parse_arguments(arguments.arguments)
+    except launcher.LaunchError as error:
+        print(f"ctr_demo: error: {error}", file=sys.stderr)
+        return 2
+    controller = launch["controller"] if launch["controller"] == "jacobian" \
+        else f"policy {launch['policy']}"
     stamp = datetime.now().strftime("%Y%m%d_%H%M%S")
     out = arguments.out or Path("outputs") / "demo" / f"run_{stamp}"
     if out.exists() and any(out.iterdir()):
@@ -103,10 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "bag"
     domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
-    status = launcher.main(["--record", "--bag", str(bag), "--duration",
-                            str(arguments.duration), "--domain-id", domain,
-                            f"policy.controller:={arguments.controller}",
-                            *arguments.overrides])
+    status = launcher.main(["--bag", str(bag), "--duration", str(arguments.duration),
+                            "--domain-id", domain, "record:=true", *arguments.arguments])
     if status != 0:
         print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
         return 1
@@ -124,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     duration = command_times[-1] - command_times[0]
     summary = {
-        "controller": arguments.controller,
+        "controller": controller,
         "goals_counted": int(len(errors)),
         "mean_tracking_error_mm": float(errors.mean() * 1e3),
         "max_tracking_error_mm": float(errors.max() * 1e3),
@@ -134,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(desired, achieved, out / "tracking.png",
-         f"{arguments.controller}: mean tracking error {summary['mean_tracking_error_mm']:.2f} mm"
+         f"{controller}: mean tracking error {summary['mean_tracking_error_mm']:.2f} mm"
          f" ({len(errors)} goals)")
     print(f"output folder: {out} (bag, tracking.png, summary.json)")
     print(f"{summary['commands']} commands at {summary['command_rate_hz']:.1f} Hz, "

@@ -1,24 +1,34 @@
 """``ctr_launch``: start the stack on a machine without ``ros2 launch`` (this project's PyPI
 ROS 2), with the shipped parameters plus overrides.
 
-    ctr_launch [--params-file FILE] [--record [--bag DIR]] [--without NODE] [--duration S]
-               [--domain-id N] [NODE.PARAM:=VALUE ...]
+    ctr_launch [ARGUMENT:=VALUE ...] [NODE.PARAM:=VALUE ...] [--bag DIR] [--without NODE]
+               [--duration S] [--domain-id N]
 
-Sim, policy and trajectory nodes (and the recorder with ``--record``) run as separate
+It takes the launch file's arguments by the same names (``ctr_stack.launch.py``):
+``controller:=policy|jacobian``, ``policy:=NAME_OR_DIR`` (a shipped policy, or an exported
+policy directory), ``record:=true`` (also record /ctr/* to a bag, ``--bag DIR``),
+``rviz:=true`` (start rviz2 with the shipped config), ``params_file:=FILE`` and
+``use_sim_time:=true``. ``NODE.PARAM:=VALUE`` sets one parameter of one node (``sim``,
+``trajectory``, ``policy``), after the arguments.
+
+Sim, policy and trajectory nodes (and the recorder and rviz2, when asked) run as separate
 processes; their output is forwarded line by line behind ``[sim]``, ``[policy]``,
-``[trajectory]``, ``[record]``. Ctrl-C (or SIGTERM, or the end of ``--duration``) stops them
-in order: controller first, recorder last, so the bag holds everything. If a node exits on its
-own, the launcher stops the others and exits with status 1. DDS stays on this machine
+``[trajectory]``, ``[record]``, ``[rviz]``. The stack is up once every node has said it is
+ready; ``--duration`` counts from then, and a recording made before the sim is up is warned
+about. Ctrl-C (or SIGTERM, or the end of ``--duration``) stops them in order: controller
+first, recorder last, so the bag holds everything. If a node exits on its own, the launcher
+stops the others and exits with status 1. DDS stays on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the environment says otherwise.
 
 On a ROS 2 install, ``ros2 launch ctr_bringup ctr_stack.launch.py`` does the same with the
-same parameter file.
+same parameter file and arguments.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -36,21 +46,51 @@ PARAMS_FILE = "ctr_stack.yaml"
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One process of the stack: its short label, ROS package and executable."""
+    """One process of the stack: its short label, ROS package, executable, and the log line
+    (a regex) by which it says it is ready."""
 
     label: str
     package: str
     executable: str
+    ready: str = ""
 
 
 NODES = (
-    NodeSpec("sim", "ctr_sim_node", "ctr_sim_node"),
-    NodeSpec("trajectory", "ctr_trajectory_node", "ctr_trajectory_node"),
-    NodeSpec("policy", "ctr_policy_node", "ctr_policy_node"),
+    NodeSpec("sim", "ctr_sim_node", "ctr_sim_node", r"simulating '"),
+    NodeSpec("trajectory", "ctr_trajectory_node", "ctr_trajectory_node", r"path of \d+ goals"),
+    NodeSpec("policy", "ctr_policy_node", "ctr_policy_node", r"waiting for a goal"),
 )
 RECORDER = NodeSpec("record", PACKAGE, "ctr_record")
+RVIZ = NodeSpec("rviz", "rviz2", "rviz2")
 # Stop the controller first (no commands to a stopping sim), the recorder last.
-STOP_ORDER = ("policy", "trajectory", "sim", "record")
+STOP_ORDER = ("rviz", "policy", "trajectory", "sim", "record")
+RVIZ_FILE = "ctr.rviz"
+# How long the stack may take to come up before the launcher says what it waits for.
+SLOW_START_S = 5.0
+
+
+@dataclass(frozen=True)
+class LaunchArgument:
+    """One argument of ``ctr_stack.launch.py``, which ``ctr_launch`` takes by the same name."""
+
+    name: str
+    default: str
+    description: str
+    choices: tuple[str, ...] = ()
+
+
+BOOLEAN = ("true", "false")
+LAUNCH_ARGUMENTS = (
+    LaunchArgument("controller", "policy", "the tip controller: a trained policy or the "
+                   "model-based jacobian baseline", ("policy", "jacobian")),
+    LaunchArgument("policy", "ego_decay_robust", "controller:=policy: a shipped policy's name "
+                   "(ego_decay_robust, ego_decay) or an exported policy directory"),
+    LaunchArgument("record", "false", "also record /ctr/* to a bag", BOOLEAN),
+    LaunchArgument("rviz", "false", "start rviz2 with the shipped config", BOOLEAN),
+    LaunchArgument("params_file", "", "parameter YAML for all nodes; empty: the shipped "
+                   "config/ctr_stack.yaml"),
+    LaunchArgument("use_sim_time", "false", "every node runs on /clock", BOOLEAN),
+)
 
 
 class LaunchError(RuntimeError):
@@ -67,13 +107,18 @@ def _ament_path(lookup: str, package: str) -> Path | None:
         return None
 
 
-def default_params_file() -> Path:
-    """The shipped parameter file: from the ament index on a colcon install, else from this
-    package's source tree (the venv's editable install)."""
+def shared_file(folder: str, name: str) -> Path:
+    """A file this package installs under ``share/ctr_bringup/<folder>``: from the ament index
+    on a colcon install, else from this package's own tree (the venv's editable install)."""
     shared = _ament_path("share_directory", PACKAGE)
-    if shared is not None and (shared / "config" / PARAMS_FILE).is_file():
-        return shared / "config" / PARAMS_FILE
-    return Path(__file__).resolve().parents[1] / "config" / PARAMS_FILE
+    if shared is not None and (shared / folder / name).is_file():
+        return shared / folder / name
+    return Path(__file__).resolve().parents[1] / folder / name
+
+
+def default_params_file() -> Path:
+    """The shipped parameter file."""
+    return shared_file("config", PARAMS_FILE)
 
 
 def find_executable(spec: NodeSpec) -> str:
@@ -92,24 +137,45 @@ def find_executable(spec: NodeSpec) -> str:
     return found
 
 
-def parse_overrides(items: list[str]) -> dict[str, list[str]]:
-    """``NODE.PARAM:=VALUE`` items as ``--ros-args -p PARAM:=VALUE`` arguments per node label.
+def parse_arguments(items: list[str]) -> tuple[dict[str, str], dict[str, list[str]]]:
+    """``ARGUMENT:=VALUE`` and ``NODE.PARAM:=VALUE`` items: the launch arguments (every one,
+    defaults filled in) and the ``--ros-args -p PARAM:=VALUE`` arguments per node label.
 
-    :raises LaunchError: an item of another form, or an unknown node label
+    :raises LaunchError: an item of another form, an unknown argument or node label, or a
+        value outside an argument's choices
     """
-    labels = {spec.label for spec in NODES}
+    labels = sorted(spec.label for spec in NODES)
+    declared = {argument.name: argument for argument in LAUNCH_ARGUMENTS}
+    arguments = {argument.name: argument.default for argument in LAUNCH_ARGUMENTS}
     overrides: dict[str, list[str]] = {label: [] for label in labels}
     for item in items:
         target, separator, value = item.partition(":=")
         label, dot, name = target.partition(".")
+        if separator and not dot and target in declared:
+            choices = declared[target].choices
+            if choices and value.lower() not in choices:
+                raise LaunchError(f"{item}: {target} must be one of {', '.join(choices)}")
+            arguments[target] = value.lower() if choices else value
+            continue
         if not separator or not dot or not name:
-            raise LaunchError(f"override '{item}' is not NODE.PARAM:=VALUE "
-                              f"(NODE one of {', '.join(sorted(labels))})")
+            raise LaunchError(f"'{item}' is neither ARGUMENT:=VALUE (ARGUMENT one of "
+                              f"{', '.join(declared)}) nor NODE.PARAM:=VALUE (NODE one of "
+                              f"{', '.join(labels)})")
         if label not in labels:
             raise LaunchError(f"override '{item}': unknown node '{label}' "
-                              f"(one of {', '.join(sorted(labels))})")
+                              f"(one of {', '.join(labels)})")
         overrides[label] += ["-p", f"{name}:={value}"]
-    return overrides
+    return arguments, overrides
+
+
+def node_parameters(arguments: dict[str, str]) -> dict[str, list[str]]:
+    """What the launch arguments set in each node, as the launch file passes them: the
+    controller and the policy to the policy node, use_sim_time to every node."""
+    sim_time = ["-p", f"use_sim_time:={arguments['use_sim_time']}"]
+    parameters = {spec.label: list(sim_time) for spec in NODES}
+    parameters["policy"] += ["-p", f"controller:={arguments['controller']}",
+                             "-p", f"policy:={arguments['policy']}"]
+    return parameters
 
 
 def _terminate_with_parent() -> None:
@@ -120,11 +186,14 @@ def _terminate_with_parent() -> None:
 
 
 class Stack:
-    """The running processes, their forwarded output, and an orderly stop."""
+    """The running processes, their forwarded output, which of them said they are ready, and
+    an orderly stop."""
 
     def __init__(self, environment: dict[str, str]) -> None:
         self.environment = environment
         self.processes: dict[str, subprocess.Popen] = {}
+        self.ready_patterns: dict[str, re.Pattern] = {}
+        self.ready: dict[str, threading.Event] = {}
         self._print_lock = threading.Lock()
         self._readers: list[threading.Thread] = []
         self.stopping = False
@@ -133,12 +202,16 @@ class Stack:
         with self._print_lock:
             print(f"[{label}] {line}", flush=True)
 
-    def start(self, label: str, command: list[str]) -> None:
+    def start(self, label: str, command: list[str], ready: str = "") -> None:
+        """Start a process; ``ready``: the regex of the line by which it says it is ready."""
         process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env=self.environment, start_new_session=True, bufsize=1,
             preexec_fn=_terminate_with_parent)
         self.processes[label] = process
+        if ready:
+            self.ready_patterns[label] = re.compile(ready)
+            self.ready[label] = threading.Event()
 
     def forward_output(self) -> None:
         """Start forwarding every process's output (after all are started: no threads while
@@ -149,8 +222,15 @@ class Stack:
             self._readers.append(reader)
 
     def _forward(self, label: str, process: subprocess.Popen) -> None:
+        pattern = self.ready_patterns.get(label)
         for line in process.stdout:
             self.say(label, line.rstrip("\n"))
+            if pattern is not None and pattern.search(line):
+                self.ready[label].set()
+
+    def waiting_for(self) -> list[str]:
+        """The labels of the nodes that have not yet said they are ready."""
+        return [label for label, event in self.ready.items() if not event.is_set()]
 
     def died(self) -> tuple[str, int] | None:
         """A node that exited on its own: (label, exit code)."""
@@ -179,42 +259,63 @@ class Stack:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    arguments = "; ".join(
+        f"{argument.name} ({'|'.join(argument.choices) or 'default ' + repr(argument.default)}):"
+        f" {argument.description}" for argument in LAUNCH_ARGUMENTS)
     parser = argparse.ArgumentParser(
         prog="ctr_launch", description="Start the CTR stack (sim, trajectory, policy, and "
-        "optionally the recorder) as separate processes.")
-    parser.add_argument("--params-file", type=Path, default=None,
-                        help="ROS parameter YAML for all nodes (default: the shipped one)")
-    parser.add_argument("--record", action="store_true", help="also record /ctr/* to a bag")
+        "optionally the recorder and rviz2) as separate processes.")
     parser.add_argument("--bag", type=Path, default=None,
-                        help="bag directory for --record (default: rosbag2_<time>)")
+                        help="bag directory for record:=true (default: rosbag2_<time>)")
     parser.add_argument("--without", action="append", default=[],
                         choices=[spec.label for spec in NODES], help="do not start this node")
     parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many seconds (default: run until Ctrl-C)")
+                        help="stop this many seconds after the stack is up (default: run "
+                             "until Ctrl-C)")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
-    parser.add_argument("overrides", nargs="*", metavar="NODE.PARAM:=VALUE",
-                        help="parameter overrides, e.g. policy.controller:=jacobian")
+    parser.add_argument("arguments", nargs="*", metavar="ARGUMENT:=VALUE|NODE.PARAM:=VALUE",
+                        help=f"launch arguments ({arguments}), then parameter overrides, e.g. "
+                             "policy.goal_tolerance:=0.002")
     return parser
 
 
+def commands_for(arguments: dict[str, str], overrides: dict[str, list[str]],
+                 without: list[str], bag: Path | None) -> dict[str, tuple[list[str], str]]:
+    """The command line and ready pattern of every process to start, by label.
+
+    :raises LaunchError: a missing parameter file, executable or rviz config
+    """
+    params_file = Path(arguments["params_file"]) if arguments["params_file"] \
+        else default_params_file()
+    if not params_file.is_file():
+        raise LaunchError(f"parameter file '{params_file}' not found")
+    parameters = node_parameters(arguments)
+    commands = {spec.label: ([find_executable(spec), "--ros-args", "--params-file",
+                              str(params_file), *parameters[spec.label],
+                              *overrides[spec.label]], spec.ready)
+                for spec in NODES if spec.label not in without}
+    if arguments["record"] == "true":
+        commands["record"] = ([find_executable(RECORDER)]
+                              + (["-o", str(bag)] if bag else []), "")
+    if arguments["rviz"] == "true":
+        config = shared_file("rviz", RVIZ_FILE)
+        if not config.is_file():
+            raise LaunchError(f"rviz config '{config}' not found")
+        commands["rviz"] = ([find_executable(RVIZ), "-d", str(config), "--ros-args", "-p",
+                             f"use_sim_time:={arguments['use_sim_time']}"], "")
+    return commands
+
+
 def main(argv: list[str] | None = None) -> int:
-    arguments = build_parser().parse_args(argv)
+    options = build_parser().parse_args(argv)
     try:
-        overrides = parse_overrides(arguments.overrides)
-        params_file = arguments.params_file or default_params_file()
-        if not params_file.is_file():
-            raise LaunchError(f"parameter file '{params_file}' not found")
-        if arguments.duration is not None and not arguments.duration > 0:
-            raise LaunchError(f"--duration must be > 0, got {arguments.duration}")
-        if arguments.domain_id is not None and not 0 <= arguments.domain_id <= 232:
-            raise LaunchError(f"--domain-id must be in 0..232, got {arguments.domain_id}")
-        specs = [spec for spec in NODES if spec.label not in arguments.without]
-        commands = {spec.label: [find_executable(spec), "--ros-args", "--params-file",
-                                 str(params_file), *overrides[spec.label]] for spec in specs}
-        if arguments.record:
-            commands["record"] = [find_executable(RECORDER)] + (
-                ["-o", str(arguments.bag)] if arguments.bag else [])
+        arguments, overrides = parse_arguments(options.arguments)
+        if options.duration is not None and not options.duration > 0:
+            raise LaunchError(f"--duration must be > 0, got {options.duration}")
+        if options.domain_id is not None and not 0 <= options.domain_id <= 232:
+            raise LaunchError(f"--domain-id must be in 0..232, got {options.domain_id}")
+        commands = commands_for(arguments, overrides, options.without, options.bag)
     except LaunchError as error:
         print(f"ctr_launch: error: {error}", file=sys.stderr)
         return 2
@@ -222,10 +323,11 @@ def main(argv: list[str] | None = None) -> int:
     environment = dict(os.environ)
     environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     environment["PYTHONUNBUFFERED"] = "1"
-    # A child venv python must bootstrap its own library path (see the shared ROS notes).
+    # A child venv python must bootstrap its own library path (the ROS wheels'
+    # bootstrapper skips that when it sees this guard inherited).
     environment.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    if arguments.domain_id is not None:
-        environment["ROS_DOMAIN_ID"] = str(arguments.domain_id)
+    if options.domain_id is not None:
+        environment["ROS_DOMAIN_ID"] = str(options.domain_id)
 
     stack = Stack(environment)
     interrupted = threading.Event()
@@ -237,26 +339,51 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     try:
         # The recorder first, so that it sees every topic from the start.
-        for label in ("record", "sim", "trajectory", "policy"):
+        for label in ("record", "sim", "trajectory", "policy", "rviz"):
             if label in commands:
-                stack.start(label, commands[label])
+                stack.start(label, *commands[label])
         stack.forward_output()
-        deadline = None if arguments.duration is None else time.monotonic() + arguments.duration
-        while not interrupted.is_set():
-            dead = stack.died()
-            if dead is not None:
-                label, code = dead
-                stack.say("ctr_launch", f"{label} exited with status {code}: stopping the stack")
-                status = 1
-                break
-            if deadline is not None and time.monotonic() >= deadline:
-                break
-            interrupted.wait(0.1)
+        status = supervise(stack, interrupted, options.duration, "record" in commands)
     finally:
         stack.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return status
+
+
+def supervise(stack: Stack, interrupted: threading.Event, duration: float | None,
+              recording: bool) -> int:
+    """Run until Ctrl-C, a node's exit (status 1) or ``duration`` seconds after the stack is
+    up; say what the stack waits for when it is slow to come up, and warn when a recording
+    ends before the sim was up (the bag then holds no sim topics)."""
+    started = time.monotonic()
+    up_at: float | None = None
+    slow_said = False
+    while not interrupted.is_set():
+        dead = stack.died()
+        if dead is not None:
+            label, code = dead
+            stack.say("ctr_launch", f"{label} exited with status {code}: stopping the stack")
+            return 1
+        now = time.monotonic()
+        if up_at is None:
+            waiting = stack.waiting_for()
+            if not waiting:
+                up_at = now
+                stack.say("ctr_launch", f"stack up in {now - started:.1f} s"
+                          + ("" if duration is None else f"; running for {duration:g} s"))
+            elif not slow_said and now - started > SLOW_START_S:
+                slow_said = True
+                stack.say("ctr_launch", f"waiting for {', '.join(waiting)} to start"
+                          + ("; recording, but the bag holds their topics only once they "
+                             "publish" if recording else ""))
+        if duration is not None and up_at is not None and now - up_at >= duration:
+            return 0
+        interrupted.wait(0.1)
+    if recording and "sim" in stack.waiting_for():
+        stack.say("ctr_launch", "warning: stopped before the sim was up: the bag holds no sim "
+                  "topics")
+    return 0
 
 
 if __name__ == "__main__":

@@ -14,8 +14,12 @@ ENV_ID = "CTRReach-v0"
 
 
 def _register_envs() -> None:
-    import gymnasium
-
+    """Register the learning env where gymnasium is installed; the deploy path (the nodes, the
+    policy runtime) does not need it."""
+    try:
+        import gymnasium
+    except ImportError:
+        return
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(ENV_ID, entry_point="ctr_core.env:CTRReachEnv", max_episode_steps=150)
 

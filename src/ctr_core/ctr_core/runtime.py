@@ -2,15 +2,16 @@
 stable-baselines3 (safetensors weights + JSON metadata) and computes actions with numpy.
 
 An exported policy directory holds ``actor.safetensors`` and ``policy.json``; see
-``training/export.py``. evaluate.py, follow_path.py and the ROS policy node all act through
-:class:`PolicyRuntime`.
+``training/export.py``. The shipped policies are package data (``ctr_core/policies/<name>/``,
+installed to ``share/ctr_core/policies/<name>/`` by colcon), and every tool takes one by name:
+evaluate.py, follow_path.py and the ROS policy node all load through :class:`PolicyRuntime`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,9 @@ WEIGHTS_FILE = "actor.safetensors"
 METADATA_FILE = "policy.json"
 
 
+# The shipped policy a controller runs unless told otherwise: made for the noisy sim.
 DEFAULT_POLICY = "ego_decay_robust"
+SHIPPED_POLICIES = "policies"  # the folder of ctr_core (and of share/ctr_core) that holds them
 
 
 def mlp_actions(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
@@ -51,13 +54,47 @@ def mlp_actions(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScali
     return hidden
 
 
-def default_policy_path(name: str = DEFAULT_POLICY) -> Path:
-    """A shipped policy: ``$CTR_POLICY_DIR/<name>`` when that variable is set, else
-    ``training/policies/<name>`` of the repository this ``ctr_core`` is installed from."""
-    root = os.environ.get("CTR_POLICY_DIR")
-    if root:
-        return Path(root) / name
-    return Path(__file__).resolve().parents[3] / "training" / "policies" / name
+def shipped_policies_root() -> Path:
+    """The folder of the shipped policies: ``share/ctr_core/policies`` of the ament index on a
+    ROS install (colcon), else this ``ctr_core``'s package data (the venv, a pip install)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory("ctr_core")) / SHIPPED_POLICIES
+        if installed.is_dir():
+            return installed
+    except (ImportError, LookupError, OSError, ValueError):
+        pass  # no ament index here (the venv), or ctr_core is not in it
+    return Path(str(resources.files("ctr_core").joinpath(SHIPPED_POLICIES)))
+
+
+def shipped_policy_names() -> list[str]:
+    """The names of the shipped policies, sorted."""
+    root = shipped_policies_root()
+    return sorted(path.parent.name for path in root.glob(f"*/{METADATA_FILE}"))
+
+
+def resolve_policy(policy: str | Path) -> Path:
+    """The directory of a policy given by name (a shipped one, e.g. ``ego_decay``) or by path.
+
+    A value with a path separator (or ``.``, ``..``, ``~``) is a path. A bare name is a shipped
+    policy if there is one of that name, else a folder of that name in the working directory.
+
+    :raises PolicyLoadError: empty, or a bare name that is neither
+    """
+    text = str(policy)
+    if not text.strip():
+        raise PolicyLoadError("policy: empty (give a shipped policy's name, one of "
+                              f"{', '.join(shipped_policy_names())}, or a directory)")
+    candidate = Path(text).expanduser()
+    if len(candidate.parts) > 1 or text in (".", "..") or text.startswith("~"):
+        return candidate
+    shipped = shipped_policies_root() / text
+    if shipped.is_dir():
+        return shipped
+    if candidate.is_dir():
+        return candidate
+    raise PolicyLoadError(f"policy '{text}': not a shipped policy (one of "
+                          f"{', '.join(shipped_policy_names())}) and no such directory")
 
 
 def add_goal_distance_limit_option(parser: argparse.ArgumentParser) -> None:
@@ -99,6 +136,7 @@ class PolicyRuntime:
         self.goal_tolerance = float(metadata["goal_tolerance"])
         self.robot_digest = str(metadata["robot"]["digest"])
         self.goal_distance_limit = metadata.get("goal_distance_limit")
+        self.name = str(metadata.get("name") or "policy")  # load() names it by its folder
 
     @property
     def goal_distance_limit(self) -> float | None:
@@ -110,12 +148,13 @@ class PolicyRuntime:
         self._goal_distance_limit = check_goal_distance_limit(value)
 
     @classmethod
-    def load(cls, path: str | Path, robot_digest: str | None = None,
+    def load(cls, policy: str | Path, robot_digest: str | None = None,
              representation: Representation | str | None = None,
              goal_distance_limit: float | None = None) -> "PolicyRuntime":
-        """Load an exported policy directory.
+        """Load an exported policy.
 
-        :param path: directory with ``actor.safetensors`` and ``policy.json``
+        :param policy: a shipped policy's name, or a directory with ``actor.safetensors`` and
+            ``policy.json`` (see :func:`resolve_policy`)
         :param robot_digest: if given, the robot description digest the policy must match
         :param representation: if given, the joint representation the policy must use
         :param goal_distance_limit: None: the policy's own; 0: no limit; > 0: this limit (m)
@@ -127,7 +166,7 @@ class PolicyRuntime:
         from safetensors import SafetensorError
         from safetensors.numpy import load_file
 
-        folder = Path(path)
+        folder = resolve_policy(policy)
         if not folder.is_dir():
             raise PolicyLoadError(f"policy '{folder}': no such directory")
         try:
@@ -178,6 +217,7 @@ class PolicyRuntime:
             )
         if goal_distance_limit is not None:
             runtime.goal_distance_limit = goal_distance_limit or None
+        runtime.name = folder.resolve().name
         return runtime
 
     def _check_shapes(self, folder: Path) -> None:

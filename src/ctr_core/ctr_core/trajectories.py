@@ -139,3 +139,38 @@ def make_path(kind: PathKind | str, *, center=DEFAULT_CIRCLE_CENTER,
     if waypoints_file is None:
         raise ValueError("path 'waypoints' needs a waypoints_file")
     return load_waypoints(waypoints_file)
+
+
+def segment_tracking_errors(goal_times: np.ndarray, goals: np.ndarray, tip_times: np.ndarray,
+                            tips: np.ndarray, start_time: float = -np.inf
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tracking errors of a recorded goal stream, as :func:`follow_path` defines them: for each
+    goal, the true tip at the end of its period (the last tip sample before the next goal).
+
+    :param goal_times: times the goals were issued (s), increasing
+    :param goals: (N, 3) goals (m)
+    :param tip_times: times of the tip samples (s), increasing
+    :param tips: (M, 3) true tip positions (m)
+    :param start_time: goals issued before this are not counted (the approach)
+    :return: (errors (m), desired (K, 3), achieved (K, 3)) of the counted goals; the last goal,
+        whose period has no end, is not counted
+    """
+    goal_times = np.asarray(goal_times, dtype=float)
+    tip_times = np.asarray(tip_times, dtype=float)
+    goals = np.asarray(goals, dtype=float).reshape(-1, 3)
+    tips = np.asarray(tips, dtype=float).reshape(-1, 3)
+    if len(goal_times) != len(goals) or len(tip_times) != len(tips):
+        raise ValueError("times and samples must have the same lengths")
+    desired, achieved = [], []
+    for index in range(len(goals) - 1):
+        begin, end = goal_times[index], goal_times[index + 1]
+        if begin < start_time:
+            continue
+        last = np.searchsorted(tip_times, end, side="left") - 1
+        if last < 0 or tip_times[last] < begin:
+            continue  # no tip sample while this goal was active
+        desired.append(goals[index])
+        achieved.append(tips[last])
+    desired = np.array(desired).reshape(-1, 3)
+    achieved = np.array(achieved).reshape(-1, 3)
+    return np.linalg.norm(achieved - desired, axis=1), desired, achieved

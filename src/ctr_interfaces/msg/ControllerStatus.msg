@@ -3,13 +3,14 @@
 # Time of the control step; frame_id names the frame of goal and tip (the robot base).
 std_msgs/Header header
 
-# Desired tip position (m).
+# Desired tip position (m); NaN until has_goal.
 geometry_msgs/Point goal
 
-# Measured or simulated tip position at this step (m).
+# Measured tip position at this step (m); NaN until has_measurement.
 geometry_msgs/Point tip
 
-# Euclidean distance between goal and tip (m).
+# Euclidean distance between goal and tip (m); NaN until there are both a goal and a
+# measurement.
 float64 error
 
 # Distance below which the goal counts as reached (m).
@@ -18,8 +19,12 @@ float64 goal_tolerance
 # True when error <= goal_tolerance.
 bool success
 
-# False until a goal has been received; goal, error and success are meaningless while false.
+# False until a goal has been received; goal is NaN and success false while false.
 bool has_goal
+
+# False until the first joint and tip measurements have arrived; tip and error are NaN, and
+# success false, while false.
+bool has_measurement
 
 # Name of the controller that produced this status (e.g. the policy's name).
 string controller

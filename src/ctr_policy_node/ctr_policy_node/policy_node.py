@@ -9,15 +9,25 @@ last command, so each command sees the effect of the one before; with the simula
 publishing at 100 Hz the loop runs at 100 Hz on measurements about a millisecond old. Without
 a goal it sends no motion (status still goes out at ``rate_hz``).
 
-Goals (``/ctr/goal``) are rejected with a warning, and counted in ``/ctr/status``, when not
-finite, in a frame other than ``frame_id`` (an empty frame is taken as ``frame_id``), or out of
-reach: farther from the base than the innermost tube is long, or behind the base (z < 0).
-The controller then keeps the last accepted goal. The latest accepted goal wins.
+Goals come from three places, and the latest accepted one wins: ``/ctr/goal`` (a stream of
+goals, e.g. from the trajectory node), ``/clicked_point`` (RViz's Publish Point tool; off with
+``clicked_point_goals:=false``) and the ``/ctr/reach`` action (``ctr_interfaces/action/Reach``:
+one reach with feedback and a result). A goal is rejected with a warning, and counted in
+``/ctr/status``, when not finite, in a frame other than ``frame_id`` (an empty frame is taken
+as ``frame_id``), or out of reach: farther from the base than the innermost tube is long, or
+behind the base (z < 0); the controller then keeps the last accepted goal. A reach ends when
+the measured tip is within its tolerance (success), at its timeout, when cancelled, or when
+another goal preempts it (aborted, saying why); at the end of a reach that was not preempted
+the robot stands still with no goal.
 
-With ``controller:=policy`` the exported policy must have been made for this robot (its
-description digest) and, when the ``representation`` parameter is set (``proprioceptive`` or
-``egocentric``; empty accepts the policy's own), for that joint representation; otherwise
-the node exits at startup with one error line.
+Until the first joint and tip measurements arrive, ``/ctr/status`` says ``has_measurement``
+false and its tip and error are NaN.
+
+``policy`` names a shipped policy (``ego_decay_robust``, the default, or ``ego_decay``) or an
+exported policy directory. With ``controller:=policy`` the policy must have been made for this
+robot (its description digest) and, when the ``representation`` parameter is set
+(``proprioceptive`` or ``egocentric``; empty accepts the policy's own), for that joint
+representation; otherwise the node exits at startup with one error line.
 
 A goal farther from the measured tip than the policy's goal distance limit (``policy.json``,
 or the ``goal_distance_limit`` parameter) is shown to the actor at that distance, in its
@@ -28,26 +38,46 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from ctr_core import RobotDescriptionError, load_robot
 from ctr_core.baseline import CONTROLLERS, JacobianController
 from ctr_core.joints import Representation, joints_from_named
+from ctr_core.kernels import warm_up_announced
 from ctr_core.observation import make_observation
 from ctr_core.parameters import ParameterError, choice, integer, real
-from ctr_core.runtime import PolicyLoadError, PolicyRuntime, default_policy_path
+from ctr_core.runtime import DEFAULT_POLICY, PolicyLoadError, PolicyRuntime, shipped_policy_names
 from ctr_core.simulation import StepLimits
+from ctr_interfaces.action import Reach
 from ctr_interfaces.msg import ControllerStatus, JointDelta
 from ctr_ros_util import run_node
 
 RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+NAN_POINT = (math.nan, math.nan, math.nan)
+
+
+@dataclass
+class ActiveReach:
+    """A ``/ctr/reach`` goal being executed: its handle, target, tolerance (m), deadline on
+    the node clock (None: no limit), and the future its execute callback waits on."""
+
+    handle: ServerGoalHandle
+    target: np.ndarray
+    tolerance: float
+    deadline: Time | None
+    done: Future
 
 
 class PolicyNode(Node):
@@ -58,7 +88,8 @@ class PolicyNode(Node):
         super().__init__("ctr_policy_node")
         declarations = (
             ("controller", "policy", "policy (a trained actor) | jacobian (model-based DLS)"),
-            ("policy", "", "exported policy directory; empty: the shipped robust ego-decay one"),
+            ("policy", DEFAULT_POLICY, "a shipped policy's name "
+             f"({', '.join(shipped_policy_names())}) or an exported policy directory"),
             ("representation", "", "policy: joint representation the policy must use "
              "(proprioceptive | egocentric); empty: accept the policy's"),
             ("goal_distance_limit", "", "policy: farthest goal the actor is shown (m), a nearer "
@@ -72,6 +103,8 @@ class PolicyNode(Node):
             ("max_extension_step", 1e-3, "jacobian: translation bound per substep (m)"),
             ("max_rotation_step", math.radians(5.0), "jacobian: rotation bound per substep (rad)"),
             ("substeps", 10, "jacobian: substeps per command (as the sim node)"),
+            ("clicked_point_goals", True, "also take goals from /clicked_point (RViz's Publish "
+             "Point tool)"),
         )
         for name, default, description in declarations:
             self.declare_parameter(name, default, ParameterDescriptor(
@@ -89,20 +122,20 @@ class PolicyNode(Node):
             robot = load_robot(str(value["robot_file"]) or None)
         except (RobotDescriptionError, OSError) as error:
             raise ParameterError(f"robot_file: {error}") from None
-        self.reach = float(robot.lengths[0])
+        self.reach_radius = float(robot.lengths[0])
         self.runtime: PolicyRuntime | None = None
         self.baseline: JacobianController | None = None
         if self.controller == "policy":
-            path = str(value["policy"]) or str(default_policy_path())
             limit = value["goal_distance_limit"]
             limit = None if limit == "" else real("goal_distance_limit", limit, 0.0)
             try:
-                self.runtime = PolicyRuntime.load(path, robot_digest=robot.description.digest(),
+                self.runtime = PolicyRuntime.load(str(value["policy"]),
+                                                  robot_digest=robot.description.digest(),
                                                   representation=representation,
                                                   goal_distance_limit=limit)
             except PolicyLoadError as error:
                 raise ParameterError(str(error)) from None
-            self.name = f"policy:{self.runtime.metadata.get('name', path)}"
+            self.name = f"policy:{self.runtime.name}"
         else:
             try:
                 limits = StepLimits(
@@ -115,7 +148,7 @@ class PolicyNode(Node):
             except ValueError as error:
                 raise ParameterError(str(error)) from None
             self.name = "jacobian"
-            robot.warm_up()
+            warm_up_announced(robot, self.get_logger().info)
 
         self.joints: np.ndarray | None = None
         self.joints_stamp: Time | None = None
@@ -129,6 +162,7 @@ class PolicyNode(Node):
         self.step_time = 0.0
         self.measurement_age = 0.0
         self.period = 1.0 / rate
+        self.reach: ActiveReach | None = None
 
         self.delta_publisher = self.create_publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
         self.status_publisher = self.create_publisher(ControllerStatus, "/ctr/status",
@@ -139,6 +173,12 @@ class PolicyNode(Node):
             PoseStamped, "/ctr/tip_pose", self.tip_callback, qos_profile_sensor_data)
         self.goal_subscription = self.create_subscription(
             PointStamped, "/ctr/goal", self.goal_callback, RELIABLE_QOS)
+        self.clicked_point_subscription = self.create_subscription(
+            PointStamped, "/clicked_point", self.clicked_point_callback, RELIABLE_QOS) \
+            if value["clicked_point_goals"] else None
+        self.reach_server = ActionServer(
+            self, Reach, "/ctr/reach", execute_callback=self.execute_reach_callback,
+            goal_callback=self.reach_goal_callback, cancel_callback=self.reach_cancel_callback)
         self.timer = self.create_timer(1.0 / rate, self.control_callback)
         limit = None if self.runtime is None else self.runtime.goal_distance_limit
         self.get_logger().info(
@@ -176,20 +216,125 @@ class PolicyNode(Node):
         self.tip_stamp = Time.from_msg(message.header.stamp)
         self.step_if_due()
 
-    def goal_callback(self, message: PointStamped) -> None:
-        goal = np.array([message.point.x, message.point.y, message.point.z])
-        frame = message.header.frame_id
+    def goal_problem(self, goal: np.ndarray, frame: str) -> str | None:
+        """Why a goal (m, in ``frame``) cannot be taken, or None if it can."""
         if not np.all(np.isfinite(goal)):
-            self._reject(f"goal rejected: not finite {goal.tolist()}")
-        elif frame not in ("", self.frame_id):
-            self._reject(f"goal rejected: frame '{frame}' is not '{self.frame_id}'")
-        elif np.linalg.norm(goal) > self.reach or goal[2] < 0.0:
-            self._reject(f"goal rejected: {goal.tolist()} m is out of reach (farther than "
-                         f"{self.reach:g} m from the base, or z < 0)")
+            return f"not finite {goal.tolist()}"
+        if frame not in ("", self.frame_id):
+            return f"frame '{frame}' is not '{self.frame_id}'"
+        if np.linalg.norm(goal) > self.reach_radius or goal[2] < 0.0:
+            return (f"{goal.tolist()} m is out of reach (farther than {self.reach_radius:g} m "
+                    "from the base, or z < 0)")
+        return None
+
+    def goal_callback(self, message: PointStamped) -> None:
+        self.take_point_goal(message, "/ctr/goal")
+
+    def clicked_point_callback(self, message: PointStamped) -> None:
+        self.take_point_goal(message, "/clicked_point")
+
+    def take_point_goal(self, message: PointStamped, topic: str) -> None:
+        goal = point_array(message.point)
+        problem = self.goal_problem(goal, message.header.frame_id)
+        if problem is not None:
+            self._reject(f"goal rejected: {problem}")
+            return
+        self.end_reach(Reach.Result.PREEMPTED, f"preempted by a goal on {topic}")
+        if self.goal is None or not np.array_equal(goal, self.goal):
+            self.steps = 0
+        self.goal = goal
+
+    # The reach action ------------------------------------------------------------------------
+
+    def reach_goal_callback(self, request: Reach.Goal) -> GoalResponse:
+        target = point_array(request.target.point)
+        tolerance = request.tolerance
+        timeout = Duration.from_msg(request.timeout).nanoseconds
+        problem = self.goal_problem(target, request.target.header.frame_id)
+        if problem is None and not (math.isfinite(tolerance) and tolerance >= 0.0):
+            problem = f"tolerance {tolerance} m is not finite and >= 0"
+        if problem is None and timeout < 0:
+            problem = f"timeout {timeout * 1e-9:g} s is negative"
+        if problem is not None:
+            self._reject(f"reach goal rejected: {problem}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def reach_cancel_callback(self, handle: ServerGoalHandle) -> CancelResponse:
+        return CancelResponse.ACCEPT  # carried out on the next control tick
+
+    async def execute_reach_callback(self, handle: ServerGoalHandle) -> Reach.Result:
+        """Run one reach: take its target as the goal, then wait until the control loop ends
+        it (:meth:`end_reach`), and put the goal in the terminal state it was ended with."""
+        request = handle.request
+        self.end_reach(Reach.Result.PREEMPTED, "preempted by a new reach goal")
+        timeout = Duration.from_msg(request.timeout)
+        reach = ActiveReach(
+            handle=handle, target=point_array(request.target.point),
+            tolerance=request.tolerance or self.goal_tolerance,
+            deadline=self.get_clock().now() + timeout if timeout.nanoseconds else None,
+            done=Future())
+        self.reach = reach
+        self.goal = reach.target
+        self.steps = 0
+        result = await reach.done
+        if result.error_code == Reach.Result.NONE:
+            handle.succeed()
+        elif result.error_code == Reach.Result.CANCELED:
+            handle.canceled()
         else:
-            if self.goal is None or not np.array_equal(goal, self.goal):
-                self.steps = 0
-            self.goal = goal
+            handle.abort()
+        return result
+
+    def end_reach(self, error_code: int, message: str) -> None:
+        """End the running reach, if any, with ``error_code`` (``Reach.Result.NONE``: success).
+        Unless another goal preempts it, the robot then stands still with no goal."""
+        reach = self.reach
+        if reach is None:
+            return
+        self.reach = None
+        result = Reach.Result(success=error_code == Reach.Result.NONE, error=self.tip_error(
+            reach.target), steps=self.steps, error_code=error_code, error_msg=message)
+        if error_code != Reach.Result.PREEMPTED:
+            self.goal = None
+        if error_code != Reach.Result.NONE:
+            self.get_logger().info(f"reach ended: {message}")
+        reach.done.set_result(result)
+
+    def supervise_reach(self) -> None:
+        """End the running reach on a cancel request or at its deadline."""
+        reach = self.reach
+        if reach is None:
+            return
+        if reach.handle.is_cancel_requested:
+            self.end_reach(Reach.Result.CANCELED, "cancelled: motion stopped")
+        elif reach.deadline is not None and self.get_clock().now() >= reach.deadline:
+            seen = "" if self.tip is not None else "; no tip measurement arrived"
+            self.end_reach(Reach.Result.TIMEOUT, "timed out "
+                           f"{self.tip_error(reach.target) * 1e3:.3g} mm from the target{seen}")
+
+    def reach_progress(self) -> bool:
+        """On fresh measurements: end the running reach if the tip is within its tolerance,
+        else publish its feedback. Returns whether the reach (and so this step) is over."""
+        reach = self.reach
+        if reach is None:
+            return False
+        error = self.tip_error(reach.target)
+        if error <= reach.tolerance:
+            self.end_reach(Reach.Result.NONE,
+                           f"reached: {error * 1e3:.3g} mm from the target in {self.steps} steps")
+            return True
+        reach.handle.publish_feedback(Reach.Feedback(error=error, steps=self.steps))
+        return False
+
+    def tip_error(self, target: np.ndarray) -> float:
+        """Distance of the measured tip from ``target`` (m); NaN before any measurement."""
+        return math.nan if self.tip is None else float(np.linalg.norm(self.tip - target))
+
+    @property
+    def tolerance(self) -> float:
+        """The tolerance in force (m): the running reach's, else ``goal_tolerance``."""
+        return self.goal_tolerance if self.reach is None else self.reach.tolerance
 
     # Control ---------------------------------------------------------------------------------
 
@@ -211,10 +356,14 @@ class PolicyNode(Node):
             return False
         base = now if self.next_step is None else self.next_step
         self.next_step = max(base + self.period, now + 0.5 * self.period)
+        if self.reach_progress():
+            self.publish_status()
+            return True
         self.step()
         return True
 
     def control_callback(self) -> None:
+        self.supervise_reach()
         if not self.step_if_due():
             self.publish_status()
 
@@ -248,7 +397,7 @@ class PolicyNode(Node):
     def compute_delta(self, joints: np.ndarray, tip: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """One control step's joint delta from measurements (m, rad)."""
         if self.runtime is not None:
-            observation = make_observation(joints, tip, goal, self.goal_tolerance,
+            observation = make_observation(joints, tip, goal, self.tolerance,
                                            self.runtime.representation)
             return self.runtime.joint_delta(observation)
         return self.baseline.joint_delta(joints, tip, goal)
@@ -258,20 +407,25 @@ class PolicyNode(Node):
         status.header.stamp = self.get_clock().now().to_msg()
         status.header.frame_id = self.frame_id
         status.has_goal = self.goal is not None
-        if self.goal is not None:
-            status.goal.x, status.goal.y, status.goal.z = (float(v) for v in self.goal)
-        if self.tip is not None:
-            status.tip.x, status.tip.y, status.tip.z = (float(v) for v in self.tip)
-        if self.goal is not None and self.tip is not None:
-            status.error = float(np.linalg.norm(self.tip - self.goal))
-            status.success = status.error <= self.goal_tolerance
-        status.goal_tolerance = self.goal_tolerance
+        status.has_measurement = self.tip is not None and self.joints is not None
+        goal = self.goal if status.has_goal else NAN_POINT
+        tip = self.tip if self.tip is not None else NAN_POINT
+        status.goal.x, status.goal.y, status.goal.z = (float(v) for v in goal)
+        status.tip.x, status.tip.y, status.tip.z = (float(v) for v in tip)
+        status.error = math.nan if self.goal is None else self.tip_error(self.goal)
+        status.goal_tolerance = self.tolerance
+        status.success = bool(status.error <= self.tolerance)  # False while NaN
         status.controller = self.name
         status.steps = self.steps
         status.rejected_commands = self.rejected
         status.step_time = self.step_time
         status.measurement_age = self.measurement_age
         self.status_publisher.publish(status)
+
+
+def point_array(point) -> np.ndarray:
+    """A ``geometry_msgs/Point`` as an array (m)."""
+    return np.array([point.x, point.y, point.z])
 
 
 def main(args: list[str] | None = None) -> None:

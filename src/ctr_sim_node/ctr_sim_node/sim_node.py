@@ -26,6 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ctr_core import InvalidJointsError, RobotDescriptionError, load_robot
 from ctr_core.joints import JOINT_NAMES
+from ctr_core.kernels import warm_up_announced
 from ctr_core.parameters import ParameterError, integer, real, vector
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 from ctr_interfaces.msg import JointDelta
@@ -98,7 +99,7 @@ class SimNode(Node):
             self.sim = SimulatedRobot(robot, limits, noise, self.initial_joints)
         except (InvalidJointsError, RuntimeError) as error:
             raise ParameterError(f"initial_joints: {error}") from None
-        robot.warm_up()
+        warm_up_announced(robot, self.get_logger().info)
         self.rng = np.random.default_rng(integer("seed", value["seed"], 0))
         self.commands = 0
         self.snaps = 0

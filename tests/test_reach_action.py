@@ -1,0 +1,192 @@
+"""The policy node's ``/ctr/reach`` action with the shipped default policy on the noise-free
+sim (one stack for the module; each test starts from the sim's reset).
+
+Goals are chosen where the default policy reaches 1 mm from full extension in the env with
+margin (goal 17: 0.17 mm after 21 steps), and ``UNREACHABLE`` is a valid goal (in front of
+the base, nearer than the innermost tube is long) far outside the workspace, so a reach to it
+runs until it is cancelled, preempted or timed out.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.action import ActionClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosutil import NodeProcess, TopicProbe, executable
+
+import ctr_core
+from ctr_interfaces.action import Reach
+from ctr_interfaces.msg import ControllerStatus, JointDelta
+from ctr_interfaces.srv import Reset
+
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
+              "-p", "tracking_noise_std:=0.0"]
+UNREACHABLE = np.array([0.3, 0.0, 0.02])
+TIMEOUT = 60.0
+
+
+def _reachable_goal(seed: int) -> np.ndarray:
+    return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
+
+
+def _wait(future, timeout: float = TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no answer within {timeout} s")
+        time.sleep(0.01)
+    return future.result()
+
+
+def _point(target: np.ndarray, frame: str = "ctr_base") -> PointStamped:
+    message = PointStamped()
+    message.header.frame_id = frame
+    message.point.x, message.point.y, message.point.z = (float(v) for v in target)
+    return message
+
+
+def _reach_goal(target: np.ndarray, tolerance: float = 0.0, timeout_s: float = 0.0,
+                frame: str = "ctr_base") -> Reach.Goal:
+    goal = Reach.Goal(target=_point(target, frame), tolerance=tolerance)
+    goal.timeout.sec = int(timeout_s)
+    goal.timeout.nanosec = int(round((timeout_s - int(timeout_s)) * 1e9))
+    return goal
+
+
+class Stack:
+    """The running sim and policy nodes, and a probe with an action client."""
+
+    def __init__(self, probe: TopicProbe, policy: NodeProcess) -> None:
+        self.probe = probe
+        self.policy = policy
+        self.client = ActionClient(probe.node, Reach, "/ctr/reach")
+        assert self.client.wait_for_server(timeout_sec=TIMEOUT)
+        self.reset_client = probe.node.create_client(Reset, "/ctr/reset")
+        assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
+        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
+        probe.subscribe("/ctr/joint_delta", JointDelta, RELIABLE)
+        probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
+        self.goal_publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
+
+    def reset(self) -> None:
+        """Back to full extension, with no goal in the controller."""
+        assert _wait(self.reset_client.call_async(Reset.Request(use_joints=False))).success
+        self.probe.wait_for_messages("/ctr/status", condition=lambda m: not m.has_goal)
+
+    def send(self, goal: Reach.Goal, feedback: list | None = None):
+        callback = None if feedback is None else (lambda m: feedback.append(m.feedback))
+        return _wait(self.client.send_goal_async(goal, feedback_callback=callback))
+
+    def after(self, stamp: Time, topic: str, condition=lambda m: True, count: int = 1) -> list:
+        return self.probe.wait_for_messages(
+            topic, count=count, timeout=TIMEOUT,
+            condition=lambda m: Time.from_msg(m.header.stamp) > stamp and condition(m))
+
+
+@pytest.fixture(scope="module")
+def stack():
+    with NodeProcess([executable("ctr_policy_node")]) as policy, \
+            NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
+            TopicProbe("reach_probe") as probe:
+        policy.wait_for("waiting for a goal", timeout=TIMEOUT)
+        sim.wait_for("simulating", timeout=TIMEOUT)
+        yield Stack(probe, policy)
+        assert policy.stop() == 0, policy.output
+        assert sim.stop() == 0, sim.output
+
+
+def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> None:
+    stack.reset()
+    target = _reachable_goal(17)
+    feedback: list = []
+    handle = stack.send(_reach_goal(target, timeout_s=30.0), feedback)
+    assert handle.accepted
+    answer = _wait(handle.get_result_async())
+    result = answer.result
+    assert answer.status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
+    assert result.success and result.error_code == Reach.Result.NONE
+    assert 0.0 <= result.error <= 1e-3 and result.steps > 0
+    assert feedback and all(f.error > 1e-3 for f in feedback)
+    assert [f.steps for f in feedback] == sorted(f.steps for f in feedback)
+    # The robot stops there: no goal, and the true tip stays within the tolerance.
+    done = stack.probe.node.get_clock().now()
+    idle = stack.after(done, "/ctr/status", count=10)
+    assert all(not m.has_goal and math.isnan(m.error) for m in idle)
+    tip = stack.after(done, "/ctr/tip_pose_true")[0].pose.position
+    assert np.linalg.norm(np.array([tip.x, tip.y, tip.z]) - target) <= 1e-3
+
+
+@pytest.mark.parametrize("goal, why", [
+    (_reach_goal(np.array([0.0, 0.0, -0.05])), "out of reach"),
+    (_reach_goal(np.array([0.0, 0.0, 0.6])), "out of reach"),
+    (_reach_goal(np.array([math.nan, 0.0, 0.2])), "not finite"),
+    (_reach_goal(np.array([0.05, 0.0, 0.2]), frame="world"), "frame 'world'"),
+    (_reach_goal(np.array([0.05, 0.0, 0.2]), tolerance=-1e-3), "tolerance"),
+    (_reach_goal(np.array([0.05, 0.0, 0.2]), tolerance=math.inf), "tolerance"),
+    (_reach_goal(np.array([0.05, 0.0, 0.2]), timeout_s=-1.0), "timeout"),
+])
+def test_bad_reach_goals_are_rejected_as_topic_goals_are(stack: Stack, goal, why) -> None:
+    start = len(stack.policy.lines)
+    assert not stack.send(goal).accepted
+    stack.policy.wait_for(f"reach goal rejected: .*{why}", start=start)
+
+
+def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
+    stack.reset()
+    feedback: list = []
+    handle = stack.send(_reach_goal(UNREACHABLE), feedback)
+    assert handle.accepted
+    started = stack.probe.node.get_clock().now()
+    stack.after(started, "/ctr/joint_delta", count=5)
+    answer = _wait(handle.cancel_goal_async())
+    assert answer.goals_canceling, "the cancel request was refused"
+    final = _wait(handle.get_result_async())
+    assert final.status == GoalStatus.STATUS_CANCELED
+    assert not final.result.success and final.result.error_code == Reach.Result.CANCELED
+    assert feedback
+    ended = stack.probe.node.get_clock().now()
+    # 20 statuses later (0.2 s of control ticks), not one command was sent after the end.
+    stack.after(ended, "/ctr/status", count=20)
+    commands, _ = stack.probe.snapshot()
+    assert not [m for m in commands["/ctr/joint_delta"] if Time.from_msg(m.header.stamp) > ended]
+
+
+def test_a_reach_times_out(stack: Stack) -> None:
+    stack.reset()
+    handle = stack.send(_reach_goal(UNREACHABLE, timeout_s=0.5))
+    answer = _wait(handle.get_result_async())
+    assert answer.status == GoalStatus.STATUS_ABORTED
+    assert answer.result.error_code == Reach.Result.TIMEOUT
+    assert "timed out" in answer.result.error_msg and answer.result.error > 0.05
+
+
+def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> None:
+    stack.reset()
+    first = stack.send(_reach_goal(UNREACHABLE))
+    stack.after(stack.probe.node.get_clock().now(), "/ctr/joint_delta", count=2)
+    stack.goal_publisher.publish(_point(UNREACHABLE * 0.5))
+    answer = _wait(first.get_result_async())
+    assert answer.status == GoalStatus.STATUS_ABORTED
+    assert answer.result.error_code == Reach.Result.PREEMPTED
+    assert "/ctr/goal" in answer.result.error_msg
+    # The topic goal took over.
+    now = stack.probe.node.get_clock().now()
+    assert stack.after(now, "/ctr/status")[0].goal.x == pytest.approx(UNREACHABLE[0] * 0.5)
+
+    second = stack.send(_reach_goal(UNREACHABLE))
+    stack.after(stack.probe.node.get_clock().now(), "/ctr/joint_delta", count=2)
+    third = stack.send(_reach_goal(UNREACHABLE * 0.9))
+    answer = _wait(second.get_result_async())
+    assert answer.status == GoalStatus.STATUS_ABORTED
+    assert answer.result.error_code == Reach.Result.PREEMPTED
+    assert "new reach goal" in answer.result.error_msg
+    _wait(third.cancel_goal_async())
+    assert _wait(third.get_result_async()).status == GoalStatus.STATUS_CANCELED
