@@ -94,6 +94,7 @@ DECLARED_WITHOUT_IMPORT = {
     ("ctr_bringup", "ctr_sim_node"): "launched as an executable, not imported",
     ("ctr_bringup", "ctr_policy_node"): "launched as an executable, not imported",
     ("ctr_bringup", "ctr_trajectory_node"): "launched as an executable, not imported",
+    ("ctr_bringup", "rviz2"): "launched as an executable (rviz:=true), not imported",
 }
 
 PIP_COMMENT = re.compile(

@@ -135,8 +135,11 @@ def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> No
 ])
 def test_bad_reach_goals_are_rejected_as_topic_goals_are(stack: Stack, goal, why) -> None:
     start = len(stack.policy.lines)
+    before = stack.probe.wait_for_messages("/ctr/status")[-1].rejected_commands
     assert not stack.send(goal).accepted
     stack.policy.wait_for(f"reach goal rejected: .*{why}", start=start)
+    stack.probe.wait_for_messages("/ctr/status",
+                                  condition=lambda m: m.rejected_commands == before + 1)
 
 
 def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:

@@ -18,6 +18,8 @@
   <exec_depend>ctr_sim_node</exec_depend>
   <exec_depend>ctr_policy_node</exec_depend>
   <exec_depend>ctr_trajectory_node</exec_depend>
+  <!-- started with the shipped config by rviz:=true -->
+  <exec_depend>rviz2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>

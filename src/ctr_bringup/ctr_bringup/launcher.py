@@ -91,6 +91,13 @@ LAUNCH_ARGUMENTS = (
                    "config/ctr_stack.yaml"),
     LaunchArgument("use_sim_time", "false", "every node runs on /clock", BOOLEAN),
 )
+# The arguments that are node parameters of the same name, and the nodes they go to (rviz2
+# takes use_sim_time too); the launch file and ctr_launch both pass them from this table.
+ARGUMENT_PARAMETERS = {
+    "controller": ("policy",),
+    "policy": ("policy",),
+    "use_sim_time": ("sim", "trajectory", "policy"),
+}
 
 
 class LaunchError(RuntimeError):
@@ -133,7 +140,7 @@ def find_executable(spec: NodeSpec) -> str:
     found = shutil.which(spec.executable)
     if found is None:
         raise LaunchError(f"executable '{spec.executable}' of package '{spec.package}' not "
-                          "found (run `make setup`, or source a colcon install)")
+                          "found (run `make setup`, or source a ROS 2 or colcon install)")
     return found
 
 
@@ -169,12 +176,12 @@ def parse_arguments(items: list[str]) -> tuple[dict[str, str], dict[str, list[st
 
 
 def node_parameters(arguments: dict[str, str]) -> dict[str, list[str]]:
-    """What the launch arguments set in each node, as the launch file passes them: the
-    controller and the policy to the policy node, use_sim_time to every node."""
-    sim_time = ["-p", f"use_sim_time:={arguments['use_sim_time']}"]
-    parameters = {spec.label: list(sim_time) for spec in NODES}
-    parameters["policy"] += ["-p", f"controller:={arguments['controller']}",
-                             "-p", f"policy:={arguments['policy']}"]
+    """What the launch arguments set in each node (:data:`ARGUMENT_PARAMETERS`), as
+    ``--ros-args`` items by node label."""
+    parameters: dict[str, list[str]] = {spec.label: [] for spec in NODES}
+    for name, labels in ARGUMENT_PARAMETERS.items():
+        for label in labels:
+            parameters[label] += ["-p", f"{name}:={arguments[name]}"]
     return parameters
 
 

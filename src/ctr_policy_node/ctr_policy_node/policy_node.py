@@ -188,10 +188,15 @@ class PolicyNode(Node):
 
     # Inputs ----------------------------------------------------------------------------------
 
-    def _reject(self, reason: str) -> None:
+    def _reject(self, reason: str, throttle: bool = True) -> None:
+        """Count a rejected input and warn; ``throttle``: at most one line a second (for
+        streams, which can flood), else every time (a reach goal's client waits for it)."""
         self.rejected += 1
-        self.get_logger().warning(f"{reason} ({self.rejected} rejected so far)",
-                                  throttle_duration_sec=1.0)
+        line = f"{reason} ({self.rejected} rejected so far)"
+        if throttle:
+            self.get_logger().warning(line, throttle_duration_sec=1.0)
+        else:
+            self.get_logger().warning(line)
 
     def joint_state_callback(self, message: JointState) -> None:
         try:
@@ -256,7 +261,7 @@ class PolicyNode(Node):
         if problem is None and timeout < 0:
             problem = f"timeout {timeout * 1e-9:g} s is negative"
         if problem is not None:
-            self._reject(f"reach goal rejected: {problem}")
+            self._reject(f"reach goal rejected: {problem}", throttle=False)
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
