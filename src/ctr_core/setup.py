@@ -33,10 +33,10 @@ class InstallAndCompileKernels(install):
 
     def run(self) -> None:
         super().run()
-        environment = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [self.install_lib, os.environ.get("PYTHONPATH", "")]))
+        # From the install folder: `-m` puts the working directory first on sys.path, and
+        # colcon runs this from the source folder, whose copy must not be the one compiled.
         compiled = subprocess.run([sys.executable, "-m", f"{PACKAGE_NAME}.kernels"],
-                                  env=environment, check=False)
+                                  cwd=self.install_lib, check=False)
         if compiled.returncode:
             print(f"warning: compiling {PACKAGE_NAME}'s kernels failed (status "
                   f"{compiled.returncode}); the first node start will compile them",
