@@ -97,8 +97,8 @@ def test_the_install_has_the_ros2_run_layout_and_the_shared_files(install: Path)
     assert "path must be one of" in run.stderr
 
 
-def test_the_installed_launch_file_names_only_installed_files(install: Path,
-                                                              monkeypatch) -> None:
+def test_the_installed_launch_file_names_only_installed_files(
+        install: Path, monkeypatch) -> None:
     prefixes = [str(path) for path in sorted(install.iterdir()) if path.is_dir()]
     monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([*prefixes, str(VENV)]))
     description = load_launch_description(
@@ -140,8 +140,8 @@ def _wait_true_tip_within(probe: TopicProbe, goal: np.ndarray, tolerance: float,
     probe.wait_for_messages("/ctr/tip_pose_true", condition=within, timeout=timeout)
 
 
-def test_the_installed_default_policy_node_drives_the_installed_sim(install: Path,
-                                                                     tmp_path: Path) -> None:
+def test_the_installed_default_policy_node_drives_the_installed_sim(
+        install: Path, tmp_path: Path) -> None:
     environment = build_environment()
     lib = {package: install / package / "lib" / package for package in EXECUTABLES}
     policy_command = sourced(install, str(lib["ctr_policy_node"] / "ctr_policy_node"), tmp_path)
@@ -172,8 +172,8 @@ def test_the_installed_default_policy_node_drives_the_installed_sim(install: Pat
         assert sim.stop() == 0, sim.output
 
 
-def test_the_venv_executables_still_work_with_the_install_sourced(install: Path,
-                                                                  tmp_path: Path) -> None:
+def test_the_venv_executables_still_work_with_the_install_sourced(
+        install: Path, tmp_path: Path) -> None:
     environment = build_environment()
     with NodeProcess(sourced(install, str(VENV / "bin" / "ctr_policy_node"), tmp_path),
                      name="venv policy node", **environment) as policy:

@@ -355,3 +355,32 @@ def test_move_equals_repeated_clip_and_continuation(robot: Robot) -> None:
         robot.move(start, [0.0] * 5)
     with pytest.raises(ValueError, match="substeps"):
         robot.move(start, np.zeros(6), 0)
+
+
+def test_a_cold_compile_is_announced_at_once_and_a_cached_load_is_not() -> None:
+    """A node's warm-up says that it compiles while it still does, and says nothing when the
+    cached kernels load at once (stand-in robots: a compile that lasts until announced)."""
+    import threading
+
+    from ctr_core.kernels import CACHED_LOAD_S, COLD_COMPILE_NOTE, warm_up_announced
+
+    class CompilingRobot:
+        def __init__(self) -> None:
+            self.announced = threading.Event()
+
+        def warm_up(self) -> None:
+            assert self.announced.wait(60.0), "no note while compiling"
+
+    compiling = CompilingRobot()
+    lines: list[str] = []
+    warm_up_announced(compiling, lambda line: (lines.append(line), compiling.announced.set()))
+    assert lines == [COLD_COMPILE_NOTE] and "about a minute" in lines[0]
+
+    class CachedRobot:
+        def warm_up(self) -> None:
+            pass
+
+    quiet: list[str] = []
+    warm_up_announced(CachedRobot(), quiet.append)
+    threading.Event().wait(CACHED_LOAD_S + 0.5)  # past the moment a note would come
+    assert quiet == []

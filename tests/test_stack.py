@@ -33,8 +33,7 @@ def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,
            tolerance: float = 1e-3) -> None:
     with NodeProcess([executable("ctr_launch"), "--without", "trajectory", *NOISE_FREE,
                       *controller_arguments]) as stack, TopicProbe() as probe:
-        stack.wait_for(r"\[policy\].*waiting for a goal", timeout=60)
-        stack.wait_for(r"\[sim\].*simulating", timeout=60)
+        stack.wait_for(r"\[ctr_launch\] stack up in", timeout=60)
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)

@@ -1,6 +1,6 @@
 """Export the actor of a trained DDPG model for the pickle-free runtime of ctr_core.
 
-    .venv/bin/python training/export.py RUN/model.zip --out training/policies/NAME \
+    .venv/bin/python training/export.py RUN/model.zip --out outputs/policies/NAME \
         [--config RUN/config.yaml] [--goal-distance-limit M]
 
 Writes ``actor.safetensors`` (the MLP weights) and ``policy.json`` (observation layout,
