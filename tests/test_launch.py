@@ -130,3 +130,19 @@ def test_rviz_is_started_with_the_shipped_config_or_refused_clearly(monkeypatch)
     command = launcher.commands_for(arguments, overrides,
                                     without=["sim", "trajectory", "policy"], bag=None)
     assert command["rviz"][0][:3] == ["/opt/bin/rviz2", "-d", str(SHARE / "rviz" / "ctr.rviz")]
+
+
+def test_a_recording_stopped_before_the_sim_was_up_is_warned_about(capsys) -> None:
+    import threading
+
+    stack = launcher.Stack(environment={})
+    stack.ready = {"sim": threading.Event(), "policy": threading.Event()}
+    stack.ready["policy"].set()
+    interrupted = threading.Event()
+    interrupted.set()  # Ctrl-C before the sim said it was ready
+    assert launcher.supervise(stack, interrupted, duration=None, recording=True) == 0
+    assert "warning: stopped before the sim was up: the bag holds no sim topics" in \
+        capsys.readouterr().out
+    stack.ready["sim"].set()
+    assert launcher.supervise(stack, interrupted, duration=None, recording=True) == 0
+    assert "warning" not in capsys.readouterr().out

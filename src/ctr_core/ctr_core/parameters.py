@@ -62,6 +62,16 @@ def integer(name: str, value: Any, minimum: int | None = None) -> int:
     return int(value)
 
 
+def boolean(name: str, value: Any) -> bool:
+    """True or false (a ROS boolean, not a string or a number).
+
+    :raises ParameterError: anything else
+    """
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
 def vector(name: str, value: Any, size: int) -> np.ndarray:
     """``size`` finite numbers.
 

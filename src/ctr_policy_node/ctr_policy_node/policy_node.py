@@ -57,7 +57,7 @@ from ctr_core.baseline import CONTROLLERS, JacobianController
 from ctr_core.joints import Representation, joints_from_named
 from ctr_core.kernels import warm_up_announced
 from ctr_core.observation import make_observation
-from ctr_core.parameters import ParameterError, choice, integer, real
+from ctr_core.parameters import ParameterError, boolean, choice, integer, real
 from ctr_core.runtime import DEFAULT_POLICY, PolicyLoadError, PolicyRuntime, shipped_policy_names
 from ctr_core.simulation import StepLimits
 from ctr_interfaces.action import Reach
@@ -115,6 +115,7 @@ class PolicyNode(Node):
         self.goal_tolerance = real("goal_tolerance", value["goal_tolerance"], 0.0, strict=True)
         rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
         self.frame_id = str(value["frame_id"]) or "ctr_base"
+        clicked_point_goals = boolean("clicked_point_goals", value["clicked_point_goals"])
         representation = str(value["representation"]) or None
         if representation is not None:
             choice("representation", representation, [kind.value for kind in Representation])
@@ -175,7 +176,7 @@ class PolicyNode(Node):
             PointStamped, "/ctr/goal", self.goal_callback, RELIABLE_QOS)
         self.clicked_point_subscription = self.create_subscription(
             PointStamped, "/clicked_point", self.clicked_point_callback, RELIABLE_QOS) \
-            if value["clicked_point_goals"] else None
+            if clicked_point_goals else None
         self.reach_server = ActionServer(
             self, Reach, "/ctr/reach", execute_callback=self.execute_reach_callback,
             goal_callback=self.reach_goal_callback, cancel_callback=self.reach_cancel_callback)

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ctr_core import trajectories
-from ctr_core.parameters import ParameterError, choice, integer, real, vector
+from ctr_core.parameters import ParameterError, boolean, choice, integer, real, vector
 from ctr_ros_util import run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -48,9 +48,7 @@ class TrajectoryNode(Node):
                  for name, parameter in self.get_parameters_by_prefix("").items()}
         kind = choice("path", value["path"], [kind.value for kind in trajectories.PathKind])
         period = real("period_s", value["period_s"], 0.0, strict=True)
-        if not isinstance(value["loop"], bool):
-            raise ParameterError(f"loop must be true or false, got {value['loop']!r}")
-        self.loop = value["loop"]
+        self.loop = boolean("loop", value["loop"])
         self.frame_id = str(value["frame_id"]) or "ctr_base"
         try:
             self.points = trajectories.make_path(
