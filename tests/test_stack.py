@@ -96,6 +96,9 @@ def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
     counts: dict[str, int] = {}
     with AnyReader([out / "bag"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
+        # Every topic was recordable, and hidden ones (the reach action's) were left out.
+        assert "not recording" not in demo.output
+        assert not [topic for topic in types if "/_" in topic], types
         assert types["/ctr/joint_delta"] == "ctr_interfaces/msg/JointDelta"
         assert types["/ctr/status"] == "ctr_interfaces/msg/ControllerStatus"
         assert types["/ctr/joint_states"] == "sensor_msgs/msg/JointState"

@@ -5,7 +5,8 @@ Usage::
     ctr_record [-o OUTPUT] [-s mcap|sqlite3] [--flush-interval SECONDS] [TOPIC ...]
     ctr_record --reindex BAG
 
-With no TOPIC, every topic whose name starts with ``/ctr/`` is recorded, including topics
+With no TOPIC, every topic whose name starts with ``/ctr/`` is recorded (but hidden ones, such
+as the ``/ctr/reach`` action's ``/_action/`` topics, as ``ros2 bag record``), including topics
 that appear later (the ROS graph is polled every 0.5 s). The bag is written with rosbags
 (rosbag2 format version 9, MCAP by default) to OUTPUT, by default
 ``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the current directory; an existing OUTPUT is refused
@@ -284,9 +285,15 @@ class BagRecorder(Node):
         """Whether ``topic`` is to be recorded.
 
         :param topic: absolute topic name
-        :return: True for a requested topic, or any ``/ctr/`` topic when none was requested
+        :return: True for a requested topic, or, when none was requested, any ``/ctr/`` topic
+            that is not hidden
         """
-        return topic in self.requested if self.requested else topic.startswith(DEFAULT_PREFIX)
+        if self.requested:
+            return topic in self.requested
+        # Hidden topics (a name part starting with "_", e.g. an action's /_action/ topics)
+        # are left out, as ros2 bag record does by default.
+        return topic.startswith(DEFAULT_PREFIX) and not any(
+            part.startswith("_") for part in topic.split("/"))
 
     def discovery_callback(self) -> None:
         """Subscribe to every wanted topic of the ROS graph not recorded yet."""
