@@ -111,8 +111,9 @@ $(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
 test: setup
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q tests
 
-# The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) for a
-# bounded time; prints `mean tracking error: X mm` last. DEMO_ARGS, e.g. --controller jacobian.
+# The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) in
+# lockstep for 45 s of sim time; prints `mean tracking error: X mm` last, the same on every run.
+# DEMO_ARGS, e.g. controller:=jacobian, policy:=ego_decay, --realtime (wall-clock time).
 demo: setup
 	$(VPY) -m ctr_bringup.demo $(DEMO_ARGS)
 

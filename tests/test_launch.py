@@ -17,9 +17,9 @@ LAUNCH_FILE = ROOT / "src" / "ctr_bringup" / "launch" / "ctr_stack.launch.py"
 SHARE = ROOT / "src" / "ctr_bringup"  # the source tree holds what setup.py installs to share/
 # What each node must get from the launch arguments (written out, not read from the table).
 EXPECTED_NODE_ARGUMENTS = {
-    "ctr_sim_node": {"use_sim_time"},
+    "ctr_sim_node": {"use_sim_time", "lockstep"},
     "ctr_trajectory_node": {"use_sim_time"},
-    "ctr_policy_node": {"controller", "policy", "use_sim_time"},
+    "ctr_policy_node": {"controller", "policy", "use_sim_time", "lockstep"},
 }
 
 
@@ -48,7 +48,7 @@ def test_the_launch_file_declares_ctr_launchs_arguments(description) -> None:
                 entities(description, "DeclareLaunchArgument")}
     assert list(declared) == [argument.name for argument in launcher.LAUNCH_ARGUMENTS]
     assert set(declared) == {"controller", "policy", "record", "rviz", "params_file",
-                             "use_sim_time"}
+                             "use_sim_time", "lockstep"}
     for argument in launcher.LAUNCH_ARGUMENTS:
         kwargs = declared[argument.name]
         assert kwargs["description"] == argument.description
@@ -68,9 +68,13 @@ def test_every_argument_reaches_the_node_it_is_meant_for(description) -> None:
         parameters = nodes[name].kwargs["parameters"]
         assert parameters[0] == configuration("params_file"), name
         assert set(parameters[1]) == expected, name
-        for argument in expected:
+        for argument in expected - {"use_sim_time"}:
             value = parameters[1][argument]
             assert value.args == (configuration(argument),), (name, argument)
+        # Sim time when asked for, and in lockstep.
+        assert parameters[1]["use_sim_time"].args == (stand_in("PythonExpression", [
+            "'", configuration("use_sim_time"), "' == 'true' or '", configuration("lockstep"),
+            "' == 'true'"]),), name
         assert "condition" not in nodes[name].kwargs, f"{name} must always start"
     assert nodes["ctr_policy_node"].kwargs["parameters"][1]["use_sim_time"].kwargs == \
         {"value_type": bool}
@@ -81,7 +85,8 @@ def test_every_argument_reaches_the_node_it_is_meant_for(description) -> None:
     assert rviz.kwargs["condition"] == stand_in("IfCondition", configuration("rviz"))
     assert rviz.kwargs["arguments"][0] == "-d"
     assert Path(rviz.kwargs["arguments"][1]) == SHARE / "rviz" / "ctr.rviz"
-    assert rviz.kwargs["parameters"][0]["use_sim_time"].args == (configuration("use_sim_time"),)
+    assert rviz.kwargs["parameters"][0]["use_sim_time"] == \
+        nodes["ctr_sim_node"].kwargs["parameters"][1]["use_sim_time"]
     assert (SHARE / "rviz" / "ctr.rviz").is_file() and \
         (SHARE / "config" / "ctr_stack.yaml").is_file()
 
@@ -98,6 +103,10 @@ def test_ctr_launch_passes_the_same_arguments_to_the_same_nodes() -> None:
         assert {item.split(":=")[0] for item in items[1::2]} == expected, package
         assert "use_sim_time:=true" in items
     assert "controller:=jacobian" in parameters["policy"]
+    assert "lockstep:=false" in parameters["sim"] and "lockstep:=false" in parameters["policy"]
+    locked = launcher.node_parameters(launcher.parse_arguments(["lockstep:=true"])[0])
+    assert all("use_sim_time:=true" in items for items in locked.values())
+    assert "lockstep:=true" in locked["sim"] and "lockstep:=true" in locked["policy"]
     assert "policy:=ego_decay" in parameters["policy"]
     assert overrides["policy"] == ["-p", "goal_tolerance:=0.002"]
     commands = launcher.commands_for(arguments, overrides, without=[], bag=None)

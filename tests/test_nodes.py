@@ -169,8 +169,11 @@ def test_trajectory_goals_lie_on_the_path(path: str) -> None:
         node.wait_for("goals")
         probe.subscribe("/ctr/goal", PointStamped, RELIABLE)
         probe.subscribe("/ctr/desired_path", Path, LATCHED)
-        goals = np.array([[m.point.x, m.point.y, m.point.z]
-                          for m in probe.wait_for_messages("/ctr/goal", 12)])
+        messages = probe.wait_for_messages("/ctr/goal", 12)
+        goals = np.array([[m.point.x, m.point.y, m.point.z] for m in messages])
+        # Each goal is stamped with the time it is due: one period after the one before.
+        stamps = [Time.from_msg(m.header.stamp).nanoseconds for m in messages]
+        assert set(np.diff(stamps)) == {20_000_000}
         desired = probe.wait_for_messages("/ctr/desired_path")[0]
         assert len(desired.poses) == 8 and desired.header.frame_id == "ctr_base"
         if path == "circle":

@@ -1,5 +1,6 @@
-"""The whole stack as separate processes (ctr_launch): goals reached with the jacobian baseline
-and with the shipped policy, a circle tracked and recorded by `ctr_demo`, the bag read back."""
+"""The whole stack as separate processes (ctr_launch), in lockstep: goals reached with the
+jacobian baseline and with the shipped policies, a circle tracked and recorded by `ctr_demo`
+twice with the same figures, the bag read back."""
 
 from __future__ import annotations
 
@@ -31,8 +32,8 @@ def _reachable_goal(seed: int) -> np.ndarray:
 
 def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,
            tolerance: float = 1e-3) -> None:
-    with NodeProcess([executable("ctr_launch"), "--without", "trajectory", *NOISE_FREE,
-                      *controller_arguments]) as stack, TopicProbe() as probe:
+    with NodeProcess([executable("ctr_launch"), "lockstep:=true", "--without", "trajectory",
+                      *NOISE_FREE, *controller_arguments]) as stack, TopicProbe() as probe:
         stack.wait_for(r"\[ctr_launch\] stack up in", timeout=60)
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
@@ -61,43 +62,55 @@ def test_jacobian_baseline_reaches_a_goal() -> None:
     _reach(["policy.controller:=jacobian"], _reachable_goal(11), timeout=60)
 
 
-def test_shipped_policy_reaches_a_goal() -> None:
-    # The plumbing, not the figures (those are evaluate.py's): the shipped policy, loaded by
-    # the node, drives the robot to a goal it reaches in the env from full extension (goal 15:
-    # 0.19 mm after 23 steps at 3 mm; it misses some goals, success 0.842 at 1 mm, goal 12
-    # among them). 3 mm (also the policy's tolerance input) leaves margin for the ROS loop,
-    # whose measurements are not in lockstep with its commands as the env's are.
-    _reach(["policy.policy:=ego_decay", "policy.goal_tolerance:=0.003"],
-           _reachable_goal(15), timeout=60, tolerance=3e-3)
+def test_shipped_policies_reach_a_goal_within_1_mm() -> None:
+    # In lockstep the ROS loop is the env's: each command answers the state before it, so the
+    # node reaches what the env run by hand from full extension reaches (the default policy on
+    # goal 17: 0.17 mm after 21 steps; ego_decay on goal 13: 0.44 mm after 12 steps).
+    _reach([], _reachable_goal(17), timeout=60)
+    _reach(["policy:=ego_decay"], _reachable_goal(13), timeout=60)
 
 
-def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
-    out = tmp_path / "demo"
-    # Encoder noise off, so every published joint sample can be checked against eqs. 3-4
-    # exactly; the tip tracking noise (0.8 mm) stays on. A goal every 0.5 s rather than the
-    # default 0.2 s: the loop runs in real time, and on a loaded machine (a CI run beside a
-    # training run: 14.5 mm) too few steps fitted in 0.2 s.
+def _demo(out) -> tuple[list[str], dict]:
+    """One lockstep ``make demo`` run (the default policy), 15 s of sim time: its output lines
+    and summary. Encoder noise off, so every published joint sample can be checked against
+    eqs. 3-4 exactly; the tip tracking noise (0.8 mm) stays on."""
     with NodeProcess([sys.executable, "-m", "ctr_bringup.demo", "--out", str(out),
-                      "--duration", "30", "--settle", "6", "controller:=jacobian",
-                      "sim.extension_noise_std:=0.0", "sim.rotation_noise_std:=0.0",
-                      "trajectory.period_s:=0.5"]) as demo:
+                      "--duration", "15", "--settle", "5",
+                      "sim.extension_noise_std:=0.0", "sim.rotation_noise_std:=0.0"]) as demo:
         assert demo.process.wait(timeout=180) == 0, demo.output
         demo.stop()
-    last = demo.lines[-1]
-    match = re.fullmatch(r"mean tracking error: (\d+\.\d+) mm", last)
-    assert match, demo.output
-    summary = json.loads((out / "summary.json").read_text())
+    return demo.lines, json.loads((out / "summary.json").read_text())
+
+
+def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(tmp_path) -> None:
+    out = tmp_path / "demo"
+    lines, summary = _demo(out)
+    again, summary_again = _demo(tmp_path / "again")
+    match = re.fullmatch(r"mean tracking error: (\d+\.\d+) mm", lines[-1])
+    assert match, "\n".join(lines)
     assert float(match.group(1)) == pytest.approx(summary["mean_tracking_error_mm"], abs=0.01)
-    # Loose: under load the loop slows and fewer steps fit in each goal period.
-    assert summary["mean_tracking_error_mm"] < 8.0 and summary["goals_counted"] >= 20
+    # Deterministic: the same figures, to the last digit, however loaded the machine.
+    assert again[-1] == lines[-1]
+    for key in ("mean_tracking_error_mm", "max_tracking_error_mm", "goals_counted", "commands"):
+        assert summary_again[key] == summary[key], key
+    # Every tick answered, one command a tick (100 Hz of sim time); about 10 s counted.
+    assert summary["missed_ticks"] == 0 and summary["mode"] == "lockstep"
+    assert summary["command_rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    assert summary["goals_counted"] >= 45
+    assert any(re.fullmatch(r"lockstep: real-time factor \d+\.\d+, 0 missed ticks", line)
+               for line in lines)
+    # What the default policy does on this circle with the tracking noise: the offline
+    # noisy-circle figure of the policy (all three noises) is 1.11 mm.
+    assert summary["mean_tracking_error_mm"] < 1.5
     assert (out / "tracking.png").stat().st_size > 10_000
+    demo_output = "\n".join(lines)
 
     robot = ctr_core.load_robot()
     counts: dict[str, int] = {}
     with AnyReader([out / "bag"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         # Every topic was recordable, and hidden ones (the reach action's) were left out.
-        assert "not recording" not in demo.output
+        assert "not recording" not in demo_output
         assert not [topic for topic in types if "/_" in topic], types
         assert types["/ctr/joint_delta"] == "ctr_interfaces/msg/JointDelta"
         assert types["/ctr/status"] == "ctr_interfaces/msg/ControllerStatus"
@@ -111,12 +124,7 @@ def test_demo_tracks_a_circle_and_the_bag_reads_back(tmp_path) -> None:
                 joints = joints_from_named(message.name, message.position)
                 assert robot.is_valid(joints, tolerance=1e-9), joints
     assert counts["/ctr/joint_delta"] == summary["commands"]
-    # The controller acts only on a joint state newer than its last command, so the sim sent
-    # at least as many joint states as there are commands; the recorder, best effort on that
-    # topic as the sim offers it, may miss a few. Not a rate: under load the sim publishes
-    # fewer than its 100 Hz (865 joint states in 30 s once, beside two training runs).
-    assert counts["/ctr/joint_states"] >= 0.9 * counts["/ctr/joint_delta"]
+    # One state a tick, each answered by one command; the recorder, best effort on that topic
+    # as the sim offers it, may miss a few.
+    assert counts["/ctr/joint_states"] >= 0.95 * counts["/ctr/joint_delta"]
     assert counts["/ctr/desired_path"] == 1
-    # The loop ran near its rate (100 Hz) on this shared machine: a loose floor only, the
-    # benchmark script measures it.
-    assert summary["command_rate_hz"] > 20

@@ -19,6 +19,9 @@ ctr_sim_node:
     max_extension_step: 0.001      # per substep; a command moves at most substeps times this
     max_rotation_step: 0.08726646259971647
     substeps: 10
+    lockstep: false                # true: advance a tick only once its command has come
+    lockstep_timeout_s: 1.0        # lockstep: wall time a tick waits before it is missed
+    lockstep_stop_s: 0.0           # lockstep: hold at this sim time past the start; 0: never
 
 ctr_trajectory_node:
   ros__parameters:
@@ -44,6 +47,7 @@ ctr_policy_node:
     robot_file: ""
     frame_id: ctr_base
     clicked_point_goals: true      # also take goals from /clicked_point (RViz Publish Point)
+    lockstep: false                # true: answer every state (beside a lockstep sim)
     damping: 0.001                 # jacobian only
     gain: 0.5
     max_extension_step: 0.001

@@ -1,6 +1,7 @@
 """``make demo``: the closed loop on a circle, recorded, then measured from the bag.
 
-Runs the stack with ``ctr_launch`` for ``--duration`` seconds: the sim with the paper's noise,
+Runs the stack with ``ctr_launch`` in lockstep (``--realtime``: on wall-clock time) for
+``--duration`` seconds of sim time: the sim with the paper's noise,
 the policy node with the shipped robust ego-decay policy (or ``policy:=NAME_OR_DIR``, or
 ``controller:=jacobian``: every ``ctr_launch`` argument and override is passed on), the
 trajectory node on the default circle, and the recorder. Then it reads the bag back and
@@ -9,7 +10,9 @@ computes the tracking error from ``/ctr/tip_pose_true`` against ``/ctr/goal``, a
 Goals issued during the first ``--settle`` seconds after the first command (the approach
 from full extension) are not counted. The last line printed is
 ``mean tracking error: X mm``; the bag, a desired-vs-achieved plot and ``summary.json`` are
-left in the output folder, whose path is printed.
+left in the output folder, whose path is printed. In lockstep the run is deterministic (two
+runs print the same figure) and the summary also gives the real-time factor and the missed
+ticks.
 """
 
 from __future__ import annotations
@@ -28,20 +31,22 @@ from ctr_bringup import launcher
 from ctr_core.trajectories import segment_tracking_errors
 
 
-def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Header times (s) and points (m) of goals, true tips and commands in a bag."""
+def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Header times (s), points (m) and receive times (s, the recorder's clock) of goals, true
+    tips and commands in a bag, in header-time order."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     wanted = {"/ctr/goal": "point", "/ctr/tip_pose_true": "pose", "/ctr/joint_delta": None}
-    streams: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
+    streams: dict[str, tuple[list, list, list]] = {topic: ([], [], []) for topic in wanted}
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         connections = [c for c in reader.connections if c.topic in wanted]
-        for connection, _, raw in reader.messages(connections=connections):
+        for connection, received, raw in reader.messages(connections=connections):
             message = reader.deserialize(raw, connection.msgtype)
             stamp = message.header.stamp
-            times, points = streams[connection.topic]
+            times, points, receive_times = streams[connection.topic]
             times.append(stamp.sec + stamp.nanosec * 1e-9)
+            receive_times.append(received * 1e-9)
             kind = wanted[connection.topic]
             if kind == "point":
                 point = message.point
@@ -52,10 +57,28 @@ def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
                 continue
             points.append(np.array([point.x, point.y, point.z]))
     result = {}
-    for topic, (times, points) in streams.items():
+    for topic, (times, points, receive_times) in streams.items():
         order = np.argsort(times, kind="stable")
-        result[topic] = (np.asarray(times)[order], np.asarray(points).reshape(-1, 3)[order])
+        result[topic] = (np.asarray(times)[order], np.asarray(points).reshape(-1, 3)[order],
+                         np.asarray(receive_times)[order])
     return result
+
+
+def lockstep_figures(streams: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+                     ) -> tuple[float, int]:
+    """Of a lockstep run's bag: the real-time factor (sim time per wall time of the recorded
+    states from the first command on) and the missed ticks (states from the first command on,
+    but the last, that no command answered)."""
+    state_times, _, state_received = streams["/ctr/tip_pose_true"]
+    command_times = streams["/ctr/joint_delta"][0]
+    running = state_times >= command_times[0]
+    times, received = state_times[running], state_received[running]
+    wall = received.max() - received.min()
+    factor = (times[-1] - times[0]) / wall if wall > 0 else float("nan")
+    answered = set(np.round(command_times * 1e9).astype(np.int64).tolist())
+    missed = sum(1 for stamp in np.round(times[:-1] * 1e9).astype(np.int64).tolist()
+                 if stamp not in answered)
+    return float(factor), int(missed)
 
 
 def plot(desired: np.ndarray, achieved: np.ndarray, path: Path, title: str) -> None:
@@ -84,7 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ctr_demo", description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: outputs/demo/run_<time>)")
-    parser.add_argument("--duration", type=float, default=45.0, help="run time (s)")
+    parser.add_argument("--duration", type=float, default=45.0,
+                        help="run time (s; sim seconds in lockstep)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="run on wall-clock time, as hardware does, instead of in lockstep")
     parser.add_argument("--settle", type=float, default=8.0,
                         help="approach time after the first command, not counted (s)")
     parser.add_argument("arguments", nargs="*", metavar="ARGUMENT:=VALUE|NODE.PARAM:=VALUE",
@@ -94,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    arguments = build_parser().parse_args(argv)
+    arguments = build_parser().parse_intermixed_args(argv)
     try:
         launch, _ = launcher.parse_arguments(arguments.arguments)
     except launcher.LaunchError as error:
@@ -110,15 +136,17 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "bag"
     domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
+    lockstep = [] if arguments.realtime else ["lockstep:=true"]
     status = launcher.main(["--bag", str(bag), "--duration", str(arguments.duration),
-                            "--domain-id", domain, "record:=true", *arguments.arguments])
+                            "--domain-id", domain, "record:=true", *lockstep,
+                            *arguments.arguments])
     if status != 0:
         print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
         return 1
     streams = read_stream(bag)
-    goal_times, goals = streams["/ctr/goal"]
-    tip_times, tips = streams["/ctr/tip_pose_true"]
-    command_times, _ = streams["/ctr/joint_delta"]
+    goal_times, goals, _ = streams["/ctr/goal"]
+    tip_times, tips, _ = streams["/ctr/tip_pose_true"]
+    command_times, _, _ = streams["/ctr/joint_delta"]
     if len(command_times) == 0:
         print("ctr_demo: error: the controller sent no command", file=sys.stderr)
         return 1
@@ -136,7 +164,10 @@ def main(argv: list[str] | None = None) -> int:
         "commands": int(len(command_times)),
         "command_rate_hz": float((len(command_times) - 1) / duration) if duration > 0 else 0.0,
         "bag": str(bag),
+        "mode": "real time" if arguments.realtime else "lockstep",
     }
+    if not arguments.realtime:
+        summary["real_time_factor"], summary["missed_ticks"] = lockstep_figures(streams)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(desired, achieved, out / "tracking.png",
          f"{controller}: mean tracking error {summary['mean_tracking_error_mm']:.2f} mm"
@@ -144,6 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"output folder: {out} (bag, tracking.png, summary.json)")
     print(f"{summary['commands']} commands at {summary['command_rate_hz']:.1f} Hz, "
           f"{len(errors)} goals counted, max error {summary['max_tracking_error_mm']:.2f} mm")
+    if not arguments.realtime:
+        print(f"lockstep: real-time factor {summary['real_time_factor']:.2f}, "
+              f"{summary['missed_ticks']} missed ticks")
     print(f"mean tracking error: {summary['mean_tracking_error_mm']:.2f} mm")
     return 0
 

@@ -7,14 +7,16 @@ ROS 2), with the shipped parameters plus overrides.
 It takes the launch file's arguments by the same names (``ctr_stack.launch.py``):
 ``controller:=policy|jacobian``, ``policy:=NAME_OR_DIR`` (a shipped policy, or an exported
 policy directory), ``record:=true`` (also record /ctr/* to a bag, ``--bag DIR``),
-``rviz:=true`` (start rviz2 with the shipped config), ``params_file:=FILE`` and
-``use_sim_time:=true``. ``NODE.PARAM:=VALUE`` sets one parameter of one node (``sim``,
+``rviz:=true`` (start rviz2 with the shipped config), ``params_file:=FILE``,
+``use_sim_time:=true`` and ``lockstep:=true`` (the sim advances only once the controller has
+answered; every node on sim time). ``NODE.PARAM:=VALUE`` sets one parameter of one node (``sim``,
 ``trajectory``, ``policy``), after the arguments.
 
 Sim, policy and trajectory nodes (and the recorder and rviz2, when asked) run as separate
 processes; their output is forwarded line by line behind ``[sim]``, ``[policy]``,
 ``[trajectory]``, ``[record]``, ``[rviz]``. The stack is up once every node has said it is
-ready; ``--duration`` counts from then, and a recording made before the sim is up is warned
+ready; ``--duration`` counts from then (with ``lockstep:=true``, in sim seconds: the sim holds
+at that sim time and the stack stops then), and a recording made before the sim is up is warned
 about. Ctrl-C (or SIGTERM, or the end of ``--duration``) stops them in order: controller
 first, recorder last, so the bag holds everything. If a node exits on its own, the launcher
 stops the others and exits with status 1. DDS stays on this machine
@@ -67,6 +69,8 @@ STOP_ORDER = ("rviz", "policy", "trajectory", "sim", "record")
 RVIZ_FILE = "ctr.rviz"
 # How long the stack may take to come up before the launcher says what it waits for.
 SLOW_START_S = 5.0
+# After a lockstep run holds: time for the messages in flight to reach the recorder (wall s).
+DRAIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,9 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument("params_file", "", "parameter YAML for all nodes; empty: the shipped "
                    "config/ctr_stack.yaml"),
     LaunchArgument("use_sim_time", "false", "every node runs on /clock", BOOLEAN),
+    LaunchArgument("lockstep", "false", "the sim advances only once the controller has "
+                   "answered (sim time: deterministic, as fast as the CPUs allow; implies "
+                   "use_sim_time; --duration in sim seconds)", BOOLEAN),
 )
 # The arguments that are node parameters of the same name, and the nodes they go to (rviz2
 # takes use_sim_time too); the launch file and ctr_launch both pass them from this table.
@@ -97,7 +104,18 @@ ARGUMENT_PARAMETERS = {
     "controller": ("policy",),
     "policy": ("policy",),
     "use_sim_time": ("sim", "trajectory", "policy"),
+    "lockstep": ("sim", "policy"),
 }
+# A boolean parameter that is also true when another argument is: lockstep runs on sim time.
+IMPLIED_BY = {"use_sim_time": "lockstep"}
+# What the recorder must record before a lockstep run's goals start, by the node publishing it.
+RECORDED_BEFORE_GOALS = {
+    "sim": ("/ctr/joint_states", "/ctr/tip_pose", "/ctr/tip_pose_true", "/ctr/backbone",
+            "/ctr/markers"),
+    "policy": ("/ctr/joint_delta", "/ctr/status"),
+}
+# The sim's line when a lockstep run reaches its sim duration (lockstep_stop_s).
+LOCKSTEP_HELD = r"lockstep: holding at"
 
 
 class LaunchError(RuntimeError):
@@ -181,8 +199,14 @@ def node_parameters(arguments: dict[str, str]) -> dict[str, list[str]]:
     parameters: dict[str, list[str]] = {spec.label: [] for spec in NODES}
     for name, labels in ARGUMENT_PARAMETERS.items():
         for label in labels:
-            parameters[label] += ["-p", f"{name}:={arguments[name]}"]
+            parameters[label] += ["-p", f"{name}:={parameter_value(arguments, name)}"]
     return parameters
+
+
+def parameter_value(arguments: dict[str, str], name: str) -> str:
+    """The value an argument gives its node parameter (true also when implied)."""
+    implied = name in IMPLIED_BY and arguments[IMPLIED_BY[name]] == "true"
+    return "true" if implied else arguments[name]
 
 
 def _terminate_with_parent() -> None:
@@ -199,7 +223,7 @@ class Stack:
     def __init__(self, environment: dict[str, str]) -> None:
         self.environment = environment
         self.processes: dict[str, subprocess.Popen] = {}
-        self.ready_patterns: dict[str, re.Pattern] = {}
+        self.watches: dict[str, list[tuple[re.Pattern, threading.Event]]] = {}
         self.ready: dict[str, threading.Event] = {}
         self._print_lock = threading.Lock()
         self._readers: list[threading.Thread] = []
@@ -217,23 +241,30 @@ class Stack:
             preexec_fn=_terminate_with_parent)
         self.processes[label] = process
         if ready:
-            self.ready_patterns[label] = re.compile(ready)
-            self.ready[label] = threading.Event()
+            self.ready[label] = self.watch(label, ready)
 
-    def forward_output(self) -> None:
-        """Start forwarding every process's output (after all are started: no threads while
-        forking)."""
-        for label, process in self.processes.items():
-            reader = threading.Thread(target=self._forward, args=(label, process), daemon=True)
+    def watch(self, label: str, pattern: str) -> threading.Event:
+        """An event set once the process ``label`` prints a line matching ``pattern``
+        (register before :meth:`forward_output`)."""
+        event = threading.Event()
+        self.watches.setdefault(label, []).append((re.compile(pattern), event))
+        return event
+
+    def forward_output(self, labels: list[str] | None = None) -> None:
+        """Start forwarding the output of the processes ``labels`` (default: all started)."""
+        for label in self.processes if labels is None else labels:
+            reader = threading.Thread(target=self._forward, args=(label, self.processes[label]),
+                                      daemon=True)
             reader.start()
             self._readers.append(reader)
 
     def _forward(self, label: str, process: subprocess.Popen) -> None:
-        pattern = self.ready_patterns.get(label)
+        watches = self.watches.get(label, [])
         for line in process.stdout:
             self.say(label, line.rstrip("\n"))
-            if pattern is not None and pattern.search(line):
-                self.ready[label].set()
+            for pattern, event in watches:
+                if pattern.search(line):
+                    event.set()
 
     def waiting_for(self) -> list[str]:
         """The labels of the nodes that have not yet said they are ready."""
@@ -277,8 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--without", action="append", default=[],
                         choices=[spec.label for spec in NODES], help="do not start this node")
     parser.add_argument("--duration", type=float, default=None,
-                        help="stop this many seconds after the stack is up (default: run "
-                             "until Ctrl-C)")
+                        help="stop this many seconds after the stack is up (lockstep:=true: "
+                             "sim seconds; default: run until Ctrl-C)")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
     parser.add_argument("arguments", nargs="*", metavar="ARGUMENT:=VALUE|NODE.PARAM:=VALUE",
@@ -310,18 +341,22 @@ def commands_for(arguments: dict[str, str], overrides: dict[str, list[str]],
         if not config.is_file():
             raise LaunchError(f"rviz config '{config}' not found")
         commands["rviz"] = ([find_executable(RVIZ), "-d", str(config), "--ros-args", "-p",
-                             f"use_sim_time:={arguments['use_sim_time']}"], "")
+                             f"use_sim_time:={parameter_value(arguments, 'use_sim_time')}"],
+                            "")
     return commands
 
 
 def main(argv: list[str] | None = None) -> int:
-    options = build_parser().parse_args(argv)
+    options = build_parser().parse_intermixed_args(argv)
     try:
         arguments, overrides = parse_arguments(options.arguments)
         if options.duration is not None and not options.duration > 0:
             raise LaunchError(f"--duration must be > 0, got {options.duration}")
         if options.domain_id is not None and not 0 <= options.domain_id <= 232:
             raise LaunchError(f"--domain-id must be in 0..232, got {options.domain_id}")
+        lockstep_duration = arguments["lockstep"] == "true" and options.duration is not None
+        if lockstep_duration:  # the sim holds at that sim time, and says so
+            overrides["sim"][:0] = ["-p", f"lockstep_stop_s:={options.duration}"]
         commands = commands_for(arguments, overrides, options.without, options.bag)
     except LaunchError as error:
         print(f"ctr_launch: error: {error}", file=sys.stderr)
@@ -346,11 +381,21 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     try:
         # The recorder first, so that it sees every topic from the start.
+        # A lockstep sim holds its first tick until the controller has a goal: start the goal
+        # stream only once the recorder records the rest, so the bag has every tick.
+        deferred = None
+        if arguments["lockstep"] == "true" and "record" in commands and "trajectory" in commands:
+            deferred = ("trajectory", commands.pop("trajectory"))
         for label in ("record", "sim", "trajectory", "policy", "rviz"):
             if label in commands:
                 stack.start(label, *commands[label])
+        held = stack.watch("sim", LOCKSTEP_HELD) if lockstep_duration else None
+        recorded = [stack.watch("record", rf"recording {re.escape(topic)} \[")
+                    for label in RECORDED_BEFORE_GOALS if label in commands
+                    for topic in RECORDED_BEFORE_GOALS[label]] if deferred else []
         stack.forward_output()
-        status = supervise(stack, interrupted, options.duration, "record" in commands)
+        status = supervise(stack, interrupted, options.duration, "record" in commands, held,
+                           deferred, recorded)
     finally:
         stack.stop()
         for sig, handler in previous.items():
@@ -359,10 +404,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def supervise(stack: Stack, interrupted: threading.Event, duration: float | None,
-              recording: bool) -> int:
-    """Run until Ctrl-C, a node's exit (status 1) or ``duration`` seconds after the stack is
-    up; say what the stack waits for when it is slow to come up, and warn when a recording
-    ends before the sim was up (the bag then holds no sim topics)."""
+              recording: bool, held: threading.Event | None = None,
+              deferred: tuple[str, tuple[list[str], str]] | None = None,
+              before_deferred: list[threading.Event] = ()) -> int:
+    """Run until Ctrl-C, a node's exit (status 1), or the end: ``duration`` wall seconds after
+    the stack is up or, given ``held`` (a lockstep run), once the sim holds at its sim
+    duration and what is in flight has had :data:`DRAIN_S` to arrive. Say what the stack
+    waits for when it is slow to come up, and warn when a recording ends before the sim was up
+    (the bag then holds no sim topics). ``deferred``: a (label, (command, ready pattern))
+    started once every event of ``before_deferred`` is set."""
     started = time.monotonic()
     up_at: float | None = None
     slow_said = False
@@ -373,18 +423,28 @@ def supervise(stack: Stack, interrupted: threading.Event, duration: float | None
             stack.say("ctr_launch", f"{label} exited with status {code}: stopping the stack")
             return 1
         now = time.monotonic()
+        if deferred is not None and all(event.is_set() for event in before_deferred):
+            label, (command, ready) = deferred
+            stack.start(label, command, ready)
+            stack.forward_output([label])
+            deferred = None
         if up_at is None:
-            waiting = stack.waiting_for()
+            waiting = stack.waiting_for() + ([deferred[0]] if deferred else [])
             if not waiting:
                 up_at = now
-                stack.say("ctr_launch", f"stack up in {now - started:.1f} s"
-                          + ("" if duration is None else f"; running for {duration:g} s"))
+                stack.say("ctr_launch", f"stack up in {now - started:.1f} s" + (
+                    "" if duration is None else
+                    f"; running for {duration:g} s{' of sim time' if held else ''}"))
             elif not slow_said and now - started > SLOW_START_S:
                 slow_said = True
                 stack.say("ctr_launch", f"waiting for {', '.join(waiting)} to start"
                           + ("; recording, but the bag holds their topics only once they "
                              "publish" if recording else ""))
-        if duration is not None and up_at is not None and now - up_at >= duration:
+        if held is not None:
+            if held.is_set():
+                interrupted.wait(DRAIN_S)
+                return 0
+        elif duration is not None and up_at is not None and now - up_at >= duration:
             return 0
         interrupted.wait(0.1)
     if recording and "sim" in stack.waiting_for():

@@ -2,7 +2,7 @@
 
     ros2 launch ctr_bringup ctr_stack.launch.py [controller:=policy|jacobian]
         [policy:=NAME_OR_DIR] [record:=true] [rviz:=true] [params_file:=FILE]
-        [use_sim_time:=true]
+        [use_sim_time:=true] [lockstep:=true]
 
 Starts the sim, trajectory and policy nodes with the shared parameter file, and optionally
 the recorder (``ctr_record``, /ctr/* to an MCAP bag) and rviz2 with the shipped config. The
@@ -16,15 +16,21 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from ctr_bringup.launcher import (ARGUMENT_PARAMETERS, BOOLEAN, LAUNCH_ARGUMENTS, NODES,
-                                  PACKAGE, PARAMS_FILE, RECORDER, RVIZ, RVIZ_FILE)
+from ctr_bringup.launcher import (ARGUMENT_PARAMETERS, BOOLEAN, IMPLIED_BY, LAUNCH_ARGUMENTS,
+                                  NODES, PACKAGE, PARAMS_FILE, RECORDER, RVIZ, RVIZ_FILE)
 
 
 def _parameter(name: str) -> ParameterValue:
+    """The node parameter an argument sets: a boolean one also true when the argument that
+    implies it is (use_sim_time with lockstep)."""
+    if name in IMPLIED_BY:
+        either = PythonExpression(["'", LaunchConfiguration(name), "' == 'true' or '",
+                                   LaunchConfiguration(IMPLIED_BY[name]), "' == 'true'"])
+        return ParameterValue(either, value_type=bool)
     value_type = bool if name in {a.name for a in LAUNCH_ARGUMENTS if a.choices == BOOLEAN} \
         else str
     return ParameterValue(LaunchConfiguration(name), value_type=value_type)

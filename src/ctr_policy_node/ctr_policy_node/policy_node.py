@@ -23,6 +23,13 @@ the robot stands still with no goal.
 Until the first joint and tip measurements arrive, ``/ctr/status`` says ``has_measurement``
 false and its tip and error are NaN.
 
+A goal on a topic takes effect at its stamp: at once when it is zero or not later than the
+latest measurement, else with the first measurement stamped at or after it (the trajectory
+node sends each goal one period ahead, stamped with the time it is due). Each command is
+stamped with the stamp of the state it answers. With ``lockstep:=true`` (beside a lockstep
+sim, on sim time) the node answers every state, with a zero delta while it has no goal once it
+has answered a first time, and counts a goal that arrives after its time (late).
+
 ``policy`` names a shipped policy (``ego_decay_robust``, the default, or ``ego_decay``) or an
 exported policy directory. With ``controller:=policy`` the policy must have been made for this
 robot (its description digest) and, when the ``representation`` parameter is set
@@ -105,6 +112,8 @@ class PolicyNode(Node):
             ("substeps", 10, "jacobian: substeps per command (as the sim node)"),
             ("clicked_point_goals", True, "also take goals from /clicked_point (RViz's Publish "
              "Point tool)"),
+            ("lockstep", False, "answer every state (a lockstep sim waits for each answer); "
+             "false: at most rate_hz steps a second"),
         )
         for name, default, description in declarations:
             self.declare_parameter(name, default, ParameterDescriptor(
@@ -116,6 +125,7 @@ class PolicyNode(Node):
         rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
         self.frame_id = str(value["frame_id"]) or "ctr_base"
         clicked_point_goals = boolean("clicked_point_goals", value["clicked_point_goals"])
+        self.lockstep = boolean("lockstep", value["lockstep"])
         representation = str(value["representation"]) or None
         if representation is not None:
             choice("representation", representation, [kind.value for kind in Representation])
@@ -156,7 +166,10 @@ class PolicyNode(Node):
         self.tip: np.ndarray | None = None
         self.tip_stamp: Time | None = None
         self.goal: np.ndarray | None = None
-        self.last_command: Time | None = None  # measurements must be newer than this
+        self.last_command: Time | None = None  # when it was sent (node clock)
+        self.answered: Time | None = None  # the stamp of the state it answered
+        self.pending_goals: list[tuple[int, np.ndarray, str]] = []  # (stamp ns, goal, topic)
+        self.late_goals = 0
         self.next_step: float | None = None  # time (s) the next step is due, for the rate
         self.steps = 0
         self.rejected = 0
@@ -245,6 +258,29 @@ class PolicyNode(Node):
         if problem is not None:
             self._reject(f"goal rejected: {problem}")
             return
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
+        if self.lockstep and self.answered is not None and 0 < stamp < \
+                self.answered.nanoseconds:
+            self.late_goals += 1
+            self.get_logger().warning(
+                f"goal stamped {stamp * 1e-9:.3f} s came after the state of "
+                f"{self.answered.nanoseconds * 1e-9:.3f} s was answered: taken late "
+                f"({self.late_goals} so far)", throttle_duration_sec=1.0)
+        self.pending_goals.append((stamp, goal, topic))
+        self.activate_due_goals()
+
+    def activate_due_goals(self) -> None:
+        """Take every received goal whose time has come (its stamp zero, or not later than the
+        latest measurement), in the order they arrived: the last of them wins."""
+        measured = None if self.joints_stamp is None or self.tip_stamp is None else \
+            min(self.joints_stamp.nanoseconds, self.tip_stamp.nanoseconds)
+        is_due = [stamp == 0 or (measured is not None and stamp <= measured)
+                  for stamp, _, _ in self.pending_goals]
+        if not any(is_due):
+            return
+        _, goal, topic = [entry for entry, due in zip(self.pending_goals, is_due) if due][-1]
+        self.pending_goals = [entry for entry, due in zip(self.pending_goals, is_due)
+                              if not due]
         self.end_reach(Reach.Result.PREEMPTED, f"preempted by a goal on {topic}")
         if self.goal is None or not np.array_equal(goal, self.goal):
             self.steps = 0
@@ -345,24 +381,32 @@ class PolicyNode(Node):
     # Control ---------------------------------------------------------------------------------
 
     def _fresh(self) -> bool:
-        """Joints and tip measured after the last command was sent."""
+        """Joints and tip measured after the state the last command answered and, in real
+        time, after that command was sent (so that they show its effect)."""
         if self.joints_stamp is None or self.tip_stamp is None:
             return False
-        if self.last_command is None:
-            return True
-        return self.joints_stamp > self.last_command and self.tip_stamp > self.last_command
+        newer_than = [self.answered] + ([] if self.lockstep else [self.last_command])
+        return all(self.joints_stamp > time_ and self.tip_stamp > time_
+                   for time_ in newer_than if time_ is not None)
 
     def step_if_due(self) -> bool:
-        """Step now if there is a goal, fresh measurements, and the period is over."""
-        if self.goal is None or not self._fresh():
+        """Step now if there is a goal, fresh measurements, and the period is over (in
+        lockstep: on every fresh state, once a first goal has come)."""
+        if not self._fresh():
             return False
-        now = self.get_clock().now().nanoseconds * 1e-9
-        # Steps on a grid of the period, with slack for the jitter of the measurements.
-        if self.next_step is not None and now < self.next_step - 0.25 * self.period:
+        self.activate_due_goals()
+        if self.goal is None and not (self.lockstep and self.answered is not None):
             return False
-        base = now if self.next_step is None else self.next_step
-        self.next_step = max(base + self.period, now + 0.5 * self.period)
-        if self.reach_progress():
+        if not self.lockstep:
+            now = self.get_clock().now().nanoseconds * 1e-9
+            # Steps on a grid of the period, with slack for the jitter of the measurements.
+            if self.next_step is not None and now < self.next_step - 0.25 * self.period:
+                return False
+            base = now if self.next_step is None else self.next_step
+            self.next_step = max(base + self.period, now + 0.5 * self.period)
+        if self.reach_progress() or self.goal is None:
+            if self.lockstep:  # the tick still needs its answer: no motion
+                self.publish_command(np.zeros(6))
             self.publish_status()
             return True
         self.step()
@@ -386,19 +430,25 @@ class PolicyNode(Node):
             self._reject("no command this step: the controller returned non-finite values")
             self.publish_status()
             return
+        self.publish_command(delta)
+        self.steps += 1
+        self.step_time = time.perf_counter() - started
+        self.publish_status()
+
+    def publish_command(self, delta: np.ndarray) -> None:
+        """Send one joint delta, stamped with the state it answers (the older of the joint
+        and tip stamps)."""
         now = self.get_clock().now()
-        oldest = min(self.joints_stamp.nanoseconds, self.tip_stamp.nanoseconds)
-        self.measurement_age = (now.nanoseconds - oldest) * 1e-9
+        answered = min(self.joints_stamp, self.tip_stamp)
+        self.measurement_age = (now.nanoseconds - answered.nanoseconds) * 1e-9
         command = JointDelta()
-        command.header.stamp = now.to_msg()
+        command.header.stamp = answered.to_msg()
         command.header.frame_id = self.frame_id
         command.delta_translation = [float(v) for v in delta[:3]]
         command.delta_rotation = [float(v) for v in delta[3:]]
         self.delta_publisher.publish(command)
         self.last_command = now
-        self.steps += 1
-        self.step_time = time.perf_counter() - started
-        self.publish_status()
+        self.answered = answered
 
     def compute_delta(self, joints: np.ndarray, tip: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """One control step's joint delta from measurements (m, rad)."""

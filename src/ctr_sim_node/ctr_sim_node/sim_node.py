@@ -1,25 +1,39 @@
 """Simulated concentric tube robot: applies joint deltas, publishes joints, tip and shape.
 
-Each ``/ctr/joint_delta`` command is applied when it arrives, through ``ctr_core``'s
+Each ``/ctr/joint_delta`` command is applied through ``ctr_core``'s
 :class:`~ctr_core.simulation.SimulatedRobot` (limited per step, split into substeps,
 projected onto eqs. 3-4, solved by continuation). The state (measured joints and tip, true
-tip, one stamp) is published at ``rate_hz``, as a robot's sensors would: a controller that
-steps on each state it receives runs at that rate, and each state shows every command
-received before it.
+tip, one stamp) goes out with the time on ``/clock`` (``rosgraph_msgs/Clock``), so that the
+other nodes can run on sim time (``use_sim_time``).
+
+In real time (the default) a command is applied when it arrives, and the state is published
+at ``rate_hz``, as a robot's sensors would: a controller that steps on each state it receives
+runs at that rate, and each state shows every command received before it.
+
+In lockstep (``lockstep:=true``; :mod:`ctr_core.lockstep`) the sim is the clock: it publishes
+the state of tick k (sim time (k + 1) / ``rate_hz``), applies the command stamped with that
+time, then publishes tick k + 1. A tick with no command within ``lockstep_timeout_s`` of wall
+time is missed (no motion); the clock holds at tick 0 until the first command, and for good at
+``lockstep_stop_s`` of sim time past it (0: never), saying so in one line. The same seeds then
+give the same messages, as fast as the CPUs allow.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMessage
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
@@ -27,7 +41,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ctr_core import InvalidJointsError, RobotDescriptionError, load_robot
 from ctr_core.joints import JOINT_NAMES
 from ctr_core.kernels import warm_up_announced
-from ctr_core.parameters import ParameterError, integer, real, vector
+from ctr_core.lockstep import Answer, LockstepClock
+from ctr_core.parameters import ParameterError, boolean, integer, real, vector
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 from ctr_interfaces.msg import JointDelta
 from ctr_interfaces.srv import Reset
@@ -38,6 +53,9 @@ COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 TRUE_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 SHAPE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Lockstep: how often the waiting state is sent again for nodes that start late (wall s).
+REPUBLISH_S = 0.1
 TUBE_COLOURS = ((0.85, 0.33, 0.10), (0.00, 0.45, 0.74), (0.47, 0.67, 0.19))
 
 
@@ -74,6 +92,13 @@ class SimNode(Node):
             "largest rotation increment per substep (rad)"))
         self.declare_parameter("substeps", 10, _descriptor(
             "increments per joint_delta command (as the training env)"))
+        self.declare_parameter("lockstep", False, _descriptor(
+            "advance one tick only once the command for the current tick has arrived; false: "
+            "real time"))
+        self.declare_parameter("lockstep_timeout_s", 1.0, _descriptor(
+            "lockstep: wall time a tick waits for its command before it is missed (s)"))
+        self.declare_parameter("lockstep_stop_s", 0.0, _descriptor(
+            "lockstep: sim time after the first command at which the sim holds (s); 0: never"))
 
         value = self.parameter_values()
         rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
@@ -101,6 +126,16 @@ class SimNode(Node):
             raise ParameterError(f"initial_joints: {error}") from None
         warm_up_announced(robot, self.get_logger().info)
         self.rng = np.random.default_rng(integer("seed", value["seed"], 0))
+        self.lockstep: LockstepClock | None = None
+        if boolean("lockstep", value["lockstep"]):
+            stop = real("lockstep_stop_s", value["lockstep_stop_s"], 0.0)
+            self.lockstep = LockstepClock(
+                1.0 / rate, real("lockstep_timeout_s", value["lockstep_timeout_s"], 0.0,
+                                 strict=True), stop or None)
+        self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.state_messages: tuple | None = None  # the last state sent, to send again
+        self.next_republish = 0.0
+        self.held_said = False
         self.commands = 0
         self.snaps = 0
 
@@ -113,10 +148,16 @@ class SimNode(Node):
         self.backbone_publisher = self.create_publisher(Path, "/ctr/backbone", SHAPE_QOS)
         self.marker_publisher = self.create_publisher(MarkerArray, "/ctr/markers", SHAPE_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.clock_publisher = self.create_publisher(ClockMessage, "/clock", CLOCK_QOS)
         self.delta_subscription = self.create_subscription(
             JointDelta, "/ctr/joint_delta", self.joint_delta_callback, COMMAND_QOS)
         self.reset_service = self.create_service(Reset, "/ctr/reset", self.reset_callback)
-        self.state_timer = self.create_timer(1.0 / rate, self.state_timer_callback)
+        if self.lockstep is None:
+            self.state_timer = self.create_timer(1.0 / rate, self.state_timer_callback)
+        else:  # on wall time: a tick waits for its command however the sim clock stands
+            self.state_timer = self.create_timer(min(0.01, self.lockstep.timeout_s / 10.0),
+                                                 self.lockstep_timer_callback,
+                                                 clock=self.wall_clock)
         self.shape_timer = (self.create_timer(1.0 / visualization_rate, self.publish_shape)
                             if visualization_rate > 0.0 else None)
         self.diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
@@ -125,7 +166,8 @@ class SimNode(Node):
         tip = self.sim.state.position
         self.get_logger().info(
             f"simulating '{robot.description.name}' at {rate:g} Hz, tip at "
-            f"({tip[0]:.4f}, {tip[1]:.4f}, {tip[2]:.4f}) m, noise {noise}")
+            f"({tip[0]:.4f}, {tip[1]:.4f}, {tip[2]:.4f}) m, noise {noise}"
+            + ("" if self.lockstep is None else ", lockstep"))
 
     def parameter_values(self) -> dict:
         """Every parameter's value by name."""
@@ -136,6 +178,43 @@ class SimNode(Node):
 
     def joint_delta_callback(self, message: JointDelta) -> None:
         delta = np.concatenate([message.delta_translation, message.delta_rotation])
+        if self.lockstep is None:
+            self.apply_command(delta)
+            return
+        answer = self.lockstep.answer(Time.from_msg(message.header.stamp).nanoseconds,
+                                      time.monotonic())
+        if answer is Answer.APPLY:
+            self.apply_command(delta)
+            self.publish_state()
+            self.say_if_held()
+        elif answer is not Answer.HELD:
+            which = "already over" if answer is Answer.LATE else "not yet published"
+            self.get_logger().warning(
+                f"lockstep: dropped a command for a tick {which} ({self.lockstep.late} late, "
+                f"{self.lockstep.early} early so far)", throttle_duration_sec=1.0)
+
+    def lockstep_timer_callback(self) -> None:
+        """Lockstep: miss a tick that waited out its timeout; before the first command, send
+        the waiting state again for nodes that start late."""
+        wall = time.monotonic()
+        if self.lockstep.expired(wall):
+            self.publish_state()
+            self.say_if_held()
+        elif self.lockstep.joined_wall is None and wall >= self.next_republish:
+            self.next_republish = wall + REPUBLISH_S
+            self.send_state(*self.state_messages)
+
+    def say_if_held(self) -> None:
+        if self.lockstep.holding and not self.held_said:
+            self.held_said = True
+            clock = self.lockstep
+            self.get_logger().info(
+                f"lockstep: holding at t = {clock.now_ns * 1e-9:.3f} s after {clock.tick} "
+                f"ticks ({clock.missed} missed, {clock.late} late), real-time factor "
+                f"{clock.real_time_factor(time.monotonic()):.2f}")
+
+    def apply_command(self, delta: np.ndarray) -> None:
+        """Apply one joint delta to the simulated robot, logging what it did with it."""
         try:
             outcome = self.sim.apply_delta(delta)
         except InvalidJointsError as error:
@@ -168,6 +247,8 @@ class SimNode(Node):
         response.success = True
         response.message = f"reset to joints {np.round(state.joints, 6).tolist()}"
         self.get_logger().info(response.message)
+        if self.lockstep is not None:
+            self.lockstep.skip(time.monotonic())  # the reset state is a tick of its own
         self.publish_state()
         self.publish_shape()
         return response
@@ -189,24 +270,41 @@ class SimNode(Node):
             float(x), float(y), float(z), float(w))
         return message
 
+    def stamp(self):
+        """The time of what is published now: the current tick's in lockstep, else the node
+        clock's."""
+        if self.lockstep is not None:
+            return Time(nanoseconds=self.lockstep.now_ns).to_msg()
+        return self.get_clock().now().to_msg()
+
     def publish_state(self) -> None:
-        """Measured joints and tip (with noise) and the true tip, all with one stamp."""
+        """The time on /clock, then the measured joints and tip (with noise) and the true tip,
+        all with one stamp."""
         state = self.sim.state
         joints, tip = self.sim.measure(self.rng)
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.stamp()
+        clock = ClockMessage()
+        clock.clock = stamp
         joint_state = JointState()
         joint_state.header.stamp = stamp
         joint_state.header.frame_id = self.frame_id
         joint_state.name = list(JOINT_NAMES)
         joint_state.position = [float(value) for value in joints]
+        self.state_messages = (clock, joint_state, self._pose(stamp, tip, state.rotation),
+                               self._pose(stamp, state.position, state.rotation))
+        self.send_state(*self.state_messages)
+
+    def send_state(self, clock: ClockMessage, joint_state: JointState, tip: PoseStamped,
+                   true_tip: PoseStamped) -> None:
+        self.clock_publisher.publish(clock)
         self.joint_state_publisher.publish(joint_state)
-        self.tip_publisher.publish(self._pose(stamp, tip, state.rotation))
-        self.true_tip_publisher.publish(self._pose(stamp, state.position, state.rotation))
+        self.tip_publisher.publish(tip)
+        self.true_tip_publisher.publish(true_tip)
 
     def publish_shape(self) -> None:
         """Backbone as a Path and the three tubes as line-strip markers (true shape)."""
         state = self.sim.state
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.stamp()
         path = Path()
         path.header.stamp = stamp
         path.header.frame_id = self.frame_id
@@ -250,8 +348,15 @@ class SimNode(Node):
             ("failed_solves", self.sim.failed_solves),
             ("snaps", self.snaps),
         )]
+        if self.lockstep is not None:
+            clock = self.lockstep
+            status.values += [KeyValue(key=key, value=str(value)) for key, value in (
+                ("lockstep_ticks", clock.tick), ("lockstep_missed_ticks", clock.missed),
+                ("lockstep_late_commands", clock.late), ("lockstep_early_commands", clock.early),
+                ("real_time_factor", f"{clock.real_time_factor(time.monotonic()):.3f}"),
+            )]
         array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
+        array.header.stamp = self.stamp()
         array.status = [status]
         self.diagnostics_publisher.publish(array)
 

@@ -1,10 +1,13 @@
 """Streams tip goals along a circle, a line or CSV waypoints (the generators of
 ``ctr_core.trajectories``, shared with ``training/follow_path.py``).
 
-The current goal goes out on ``/ctr/goal`` and the whole path on ``/ctr/desired_path``, both
+The goals go out on ``/ctr/goal`` and the whole path on ``/ctr/desired_path``, both
 transient-local, so a controller or recorder that starts later still gets them. The goal
 advances every ``period_s`` (default 0.2 s: 20 steps of a 100 Hz controller, as the paper's
-20 steps per goal), with no feedback from the robot.
+20 steps per goal) on the ROS clock (sim time with ``use_sim_time``), with no feedback from
+the robot. Goal i is stamped with the time it is due, T0 + i ``period_s`` (T0: the first
+valid clock time), and sent one period ahead, so that the controller, which takes a goal at
+its stamp, has it in time even on a sim clock that runs faster than real time.
 """
 
 from __future__ import annotations
@@ -12,8 +15,10 @@ from __future__ import annotations
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 
 from ctr_core import trajectories
 from ctr_core.parameters import ParameterError, boolean, choice, integer, real, vector
@@ -21,6 +26,11 @@ from ctr_ros_util import run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The goal in force and the next one (sent a period ahead), for subscribers that start late.
+GOAL_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_POLL_S = 0.01  # how often to look for a valid clock at start (wall s)
+RESEND_S = 0.1  # how often the first goals go again while the clock stands (wall s)
 
 
 class TrajectoryNode(Node):
@@ -63,19 +73,51 @@ class TrajectoryNode(Node):
             )
         except ValueError as error:
             raise ParameterError(str(error)) from None
-        self.index = 0
-        self.goal_publisher = self.create_publisher(PointStamped, "/ctr/goal", LATCHED_QOS)
+        self.period_ns = int(round(period * 1e9))
+        self.sent = 0  # goals sent so far; goal i is due at start + i period
+        self.start_ns: int | None = None
+        self.goal_publisher = self.create_publisher(PointStamped, "/ctr/goal", GOAL_QOS)
         self.path_publisher = self.create_publisher(Path, "/ctr/desired_path", LATCHED_QOS)
-        self.timer = self.create_timer(period, self.timer_callback)
-        self.publish_path()
-        self.publish_goal()
-        self.get_logger().info(
-            f"{kind} path of {len(self.points)} goals, {period:g} s each"
-            f"{', looping' if self.loop else ''}")
+        self.timer = None
+        self.resend_timer = None
+        self.first_goals: list[PointStamped | None] = []
+        # On sim time the clock reads zero until /clock has come: wait for it on wall time.
+        self.start_timer = self.create_timer(CLOCK_POLL_S, self.start_callback,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.description = (f"{kind} path of {len(self.points)} goals, {period:g} s each"
+                            f"{', looping' if self.loop else ''}")
+        self.start_callback()
 
-    def _stamped(self, point) -> PointStamped:
+    def start_callback(self) -> None:
+        """Start the path at the first valid clock time: the path, goals 0 and 1, then one
+        goal a period."""
+        now = self.get_clock().now().nanoseconds
+        if self.start_ns is not None or now <= 0:
+            return
+        self.start_timer.cancel()
+        self.start_ns = now
+        self.publish_path()
+        self.first_goals = [self.publish_goal(), self.publish_goal()]
+        self.timer = self.create_timer(self.period_ns * 1e-9, self.timer_callback)
+        self.resend_timer = self.create_timer(RESEND_S, self.resend_callback,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(self.description)
+
+    def resend_callback(self) -> None:
+        """Send the first two goals again while the clock stands at the start. A lockstep sim
+        clock does not move before the controller has a goal, and a controller that matched
+        after they were sent would otherwise never get one."""
+        if self.get_clock().now().nanoseconds != self.start_ns:
+            self.resend_timer.cancel()
+            return
+        for message in self.first_goals:
+            if message is not None:
+                self.goal_publisher.publish(message)
+
+    def _stamped(self, point, stamp_ns: int | None = None) -> PointStamped:
         message = PointStamped()
-        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.stamp = (self.get_clock().now() if stamp_ns is None
+                                else Time(nanoseconds=stamp_ns)).to_msg()
         message.header.frame_id = self.frame_id
         message.point.x, message.point.y, message.point.z = (float(v) for v in point)
         return message
@@ -92,17 +134,22 @@ class TrajectoryNode(Node):
             path.poses.append(pose)
         self.path_publisher.publish(path)
 
-    def publish_goal(self) -> None:
-        self.goal_publisher.publish(self._stamped(self.points[self.index]))
+    def publish_goal(self) -> PointStamped | None:
+        """Send the next goal, stamped with the time it is due; past the last goal, start over
+        (``loop``) or hold it (None: nothing sent)."""
+        index = self.sent
+        if index >= len(self.points):
+            if not self.loop:
+                self.get_logger().info("path complete: the last goal is sent, and held",
+                                       once=True)
+                return None
+            index %= len(self.points)
+        message = self._stamped(self.points[index], self.start_ns + self.sent * self.period_ns)
+        self.goal_publisher.publish(message)
+        self.sent += 1
+        return message
 
     def timer_callback(self) -> None:
-        if self.index + 1 < len(self.points):
-            self.index += 1
-        elif self.loop:
-            self.index = 0
-        else:
-            self.get_logger().info("path complete: holding the last goal", once=True)
-            return
         self.publish_goal()
 
 
