@@ -1,5 +1,6 @@
 """The policy node's ``/ctr/reach`` action with the shipped default policy on the noise-free
-sim (one stack for the module; each test starts from the sim's reset).
+sim, in lockstep (one stack for the module; each test starts from the sim's reset). Timeouts
+run on the sim clock.
 
 Goals are chosen where the default policy reaches 1 mm from full extension in the env with
 margin (goal 17: 0.17 mm after 21 steps), and ``UNREACHABLE`` is a valid goal (in front of
@@ -18,7 +19,6 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from rosutil import NodeProcess, TopicProbe, executable
 
 import ctr_core
@@ -29,6 +29,7 @@ from ctr_interfaces.srv import Reset
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
               "-p", "tracking_noise_std:=0.0"]
+LOCKSTEP = ["-p", "lockstep:=true", "-p", "use_sim_time:=true"]
 UNREACHABLE = np.array([0.3, 0.0, 0.02])
 TIMEOUT = 60.0
 
@@ -51,6 +52,10 @@ def _point(target: np.ndarray, frame: str = "ctr_base") -> PointStamped:
     message.header.frame_id = frame
     message.point.x, message.point.y, message.point.z = (float(v) for v in target)
     return message
+
+
+def _motionless(commands: list[JointDelta]) -> bool:
+    return all(not any(m.delta_translation) and not any(m.delta_rotation) for m in commands)
 
 
 def _reach_goal(target: np.ndarray, tolerance: float = 0.0, timeout_s: float = 0.0,
@@ -78,23 +83,39 @@ class Stack:
 
     def reset(self) -> None:
         """Back to full extension, with no goal in the controller."""
+        mark = self.mark()
         assert _wait(self.reset_client.call_async(Reset.Request(use_joints=False))).success
-        self.probe.wait_for_messages("/ctr/status", condition=lambda m: not m.has_goal)
+        self.after(mark, "/ctr/status", condition=lambda m: not m.has_goal)
 
     def send(self, goal: Reach.Goal, feedback: list | None = None):
         callback = None if feedback is None else (lambda m: feedback.append(m.feedback))
         return _wait(self.client.send_goal_async(goal, feedback_callback=callback))
 
-    def after(self, stamp: Time, topic: str, condition=lambda m: True, count: int = 1) -> list:
-        return self.probe.wait_for_messages(
-            topic, count=count, timeout=TIMEOUT,
-            condition=lambda m: Time.from_msg(m.header.stamp) > stamp and condition(m))
+    def mark(self) -> dict[str, int]:
+        """How many messages each topic has had so far: a point to wait from."""
+        messages, _ = self.probe.snapshot()
+        return {topic: len(values) for topic, values in messages.items()}
+
+    def after(self, mark: dict[str, int], topic: str, condition=lambda m: True,
+              count: int = 1) -> list:
+        """``count`` messages on ``topic`` received after ``mark`` that meet ``condition``."""
+        start = mark[topic]
+        self.probe.wait_for_messages(topic, count=start + count, timeout=TIMEOUT)
+        deadline = time.monotonic() + TIMEOUT
+        while True:
+            messages, _ = self.probe.snapshot()
+            found = [m for m in messages[topic][start:] if condition(m)]
+            if len(found) >= count:
+                return found
+            assert time.monotonic() < deadline, f"{len(found)} of {count} on {topic}"
+            time.sleep(0.01)
 
 
 @pytest.fixture(scope="module")
 def stack():
-    with NodeProcess([executable("ctr_policy_node")]) as policy, \
-            NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
+    with NodeProcess([executable("ctr_policy_node"), "--ros-args", *LOCKSTEP]) as policy, \
+            NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE,
+                         "-p", "lockstep:=true"]) as sim, \
             TopicProbe("reach_probe") as probe:
         policy.wait_for("waiting for a goal", timeout=TIMEOUT)
         sim.wait_for("simulating", timeout=TIMEOUT)
@@ -116,11 +137,12 @@ def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> No
     assert 0.0 <= result.error <= 1e-3 and result.steps > 0
     assert feedback and all(f.error > 1e-3 for f in feedback)
     assert [f.steps for f in feedback] == sorted(f.steps for f in feedback)
-    # The robot stops there: no goal, and the true tip stays within the tolerance.
-    done = stack.probe.node.get_clock().now()
+    # The robot stops there: no goal, no motion, and the true tip stays within the tolerance.
+    done = stack.mark()
     idle = stack.after(done, "/ctr/status", count=10)
     assert all(not m.has_goal and math.isnan(m.error) for m in idle)
-    tip = stack.after(done, "/ctr/tip_pose_true")[0].pose.position
+    assert _motionless(stack.after(done, "/ctr/joint_delta", count=10))
+    tip = stack.after(done, "/ctr/tip_pose_true", count=10)[-1].pose.position
     assert np.linalg.norm(np.array([tip.x, tip.y, tip.z]) - target) <= 1e-3
 
 
@@ -147,19 +169,16 @@ def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
     feedback: list = []
     handle = stack.send(_reach_goal(UNREACHABLE), feedback)
     assert handle.accepted
-    started = stack.probe.node.get_clock().now()
-    stack.after(started, "/ctr/joint_delta", count=5)
+    started = stack.mark()
+    assert not _motionless(stack.after(started, "/ctr/joint_delta", count=5))
     answer = _wait(handle.cancel_goal_async())
     assert answer.goals_canceling, "the cancel request was refused"
     final = _wait(handle.get_result_async())
     assert final.status == GoalStatus.STATUS_CANCELED
     assert not final.result.success and final.result.error_code == Reach.Result.CANCELED
     assert feedback
-    ended = stack.probe.node.get_clock().now()
-    # 20 statuses later (0.2 s of control ticks), not one command was sent after the end.
-    stack.after(ended, "/ctr/status", count=20)
-    commands, _ = stack.probe.snapshot()
-    assert not [m for m in commands["/ctr/joint_delta"] if Time.from_msg(m.header.stamp) > ended]
+    # Every tick after the end is answered with no motion.
+    assert _motionless(stack.after(stack.mark(), "/ctr/joint_delta", count=20))
 
 
 def test_a_reach_times_out(stack: Stack) -> None:
@@ -174,18 +193,18 @@ def test_a_reach_times_out(stack: Stack) -> None:
 def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> None:
     stack.reset()
     first = stack.send(_reach_goal(UNREACHABLE))
-    stack.after(stack.probe.node.get_clock().now(), "/ctr/joint_delta", count=2)
+    stack.after(stack.mark(), "/ctr/joint_delta", count=2)
     stack.goal_publisher.publish(_point(UNREACHABLE * 0.5))
     answer = _wait(first.get_result_async())
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "/ctr/goal" in answer.result.error_msg
     # The topic goal took over.
-    now = stack.probe.node.get_clock().now()
-    assert stack.after(now, "/ctr/status")[0].goal.x == pytest.approx(UNREACHABLE[0] * 0.5)
+    assert stack.after(stack.mark(), "/ctr/status")[0].goal.x == \
+        pytest.approx(UNREACHABLE[0] * 0.5)
 
     second = stack.send(_reach_goal(UNREACHABLE))
-    stack.after(stack.probe.node.get_clock().now(), "/ctr/joint_delta", count=2)
+    stack.after(stack.mark(), "/ctr/joint_delta", count=2)
     third = stack.send(_reach_goal(UNREACHABLE * 0.9))
     answer = _wait(second.get_result_async())
     assert answer.status == GoalStatus.STATUS_ABORTED
