@@ -23,18 +23,23 @@ NOISE_FREE = ["-p", "rotation_noise_std:=0.0", "-p", "extension_noise_std:=0.0",
               "-p", "tracking_noise_std:=0.0"]
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 JACOBIAN_POLICY = [executable("ctr_policy_node"), "--ros-args", "-p", "controller:=jacobian"]
+# The policy node as a user starts it: the shipped default policy.
+DEFAULT_POLICY = [executable("ctr_policy_node")]
+CONTROLLERS = {"jacobian": JACOBIAN_POLICY, "policy": DEFAULT_POLICY}
 
 
 @contextlib.contextmanager
-def running_loop(policy_name: str = "policy"
+def running_loop(policy_name: str = "policy", controller: str = "jacobian"
                  ) -> Iterator[tuple[NodeProcess, NodeProcess, TopicProbe]]:
-    """The noise-free sim and the jacobian policy node, both started, and a probe subscribed
+    """The noise-free sim and the policy node, both started, and a probe subscribed
     (reliable) to /ctr/status and /ctr/joint_delta; everything stops on exit.
 
     :param policy_name: the policy process's label in error messages
+    :param controller: ``jacobian``, or ``policy`` (the shipped default policy)
     """
     with NodeProcess([executable("ctr_sim_node"), "--ros-args", *NOISE_FREE]) as sim, \
-            NodeProcess(JACOBIAN_POLICY, name=policy_name) as policy, TopicProbe() as probe:
+            NodeProcess(CONTROLLERS[controller], name=policy_name) as policy, \
+            TopicProbe() as probe:
         sim.wait_for("simulating", timeout=60)
         policy.wait_for("waiting for a goal", timeout=60)
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)

@@ -1,4 +1,5 @@
-"""/ctr/goal faults (issue item 2), jacobian controller, noise-free sim: a NaN goal, goals out
+"""/ctr/goal faults (issue item 2), with the jacobian controller and with the shipped default
+policy, noise-free sim: a NaN goal, goals out
 of reach (1 m away, behind the base) and a goal in another frame are each rejected with a
 warning naming the reason and counted in /ctr/status; with no goal ever accepted no command
 goes out and the robot does not move. A valid goal is then reached, and a bad goal after it
@@ -9,6 +10,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from reliability_util import (RELIABLE, goal_message, position, reachable_goal, running_loop,
                               wait_for_publisher)
@@ -42,8 +44,14 @@ def _reject(probe: TopicProbe, policy: NodeProcess, publisher, message: PointSta
                             condition=lambda m: m.rejected_commands == count)
 
 
-def test_bad_goals_are_rejected_and_the_robot_stays() -> None:
-    with running_loop() as (sim, policy, probe):
+# A valid goal each controller reaches from full extension (the default policy on goal 17:
+# 0.17 mm after 21 steps in the env).
+VALID_GOAL_SEED = {"jacobian": 10, "policy": 17}
+
+
+@pytest.mark.parametrize("controller", ["jacobian", "policy"])
+def test_bad_goals_are_rejected_and_the_robot_stays(controller: str) -> None:
+    with running_loop(controller=controller) as (sim, policy, probe):
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
         wait_for_publisher(probe, "/ctr/joint_delta")  # so that no command could be missed
@@ -64,7 +72,7 @@ def test_bad_goals_are_rejected_and_the_robot_stays() -> None:
         np.testing.assert_array_equal(tips, np.broadcast_to(home, tips.shape))
 
         # A valid goal is reached.
-        goal = reachable_goal(10)
+        goal = reachable_goal(VALID_GOAL_SEED[controller])
         publisher.publish(goal_message(goal))
         done = probe.wait_for_messages(
             "/ctr/status", timeout=90,
