@@ -88,13 +88,25 @@ class Counters:
     stale: int = 0
     max_late_s: float = 0.0
     first_stale: str = ""
+    pending: list = field(default_factory=list)  # (due ns, goal) received, not yet due
 
-    def set_goal(self, goal: tuple[float, float, float], now_ns: int) -> None:
+    def set_goal(self, goal: tuple[float, float, float], due_ns: int) -> None:
+        """A goal received, in force from ``due_ns`` on (as the policy node takes it)."""
         with self.lock:
-            if goal != self.goal:
-                self.goal = goal
-                self.goal_time_ns = now_ns
-                self.goals_seen += 1
+            self.pending.append((due_ns, goal))
+
+    def goal_at(self, stamp_ns: int) -> None:
+        """Bring the goals due by ``stamp_ns`` into force, in the order they came (call under
+        ``lock``): the last of them is the goal a status of that stamp must show."""
+        due = [entry for entry in self.pending if entry[0] <= stamp_ns]
+        if not due:
+            return
+        self.pending = [entry for entry in self.pending if entry[0] > stamp_ns]
+        due_ns, goal = due[-1]
+        if goal != self.goal:
+            self.goal = goal
+            self.goal_time_ns = due_ns
+            self.goals_seen += 1
 
 
 def reachable_goal(seed: int = 10) -> np.ndarray:
@@ -179,13 +191,17 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
                                          int(values["commands"]))
 
         def goal_callback(message: PointStamped) -> None:
-            counters.set_goal((message.point.x, message.point.y, message.point.z),
-                              node.get_clock().now().nanoseconds)
+            # A goal takes effect at its stamp (the trajectory node sends each a period
+            # ahead), or when it arrives if that is later (a zero stamp: at once).
+            due = max(node.get_clock().now().nanoseconds,
+                      Time.from_msg(message.header.stamp).nanoseconds)
+            counters.set_goal((message.point.x, message.point.y, message.point.z), due)
 
         def status_callback(message: ControllerStatus) -> None:
             stamp = Time.from_msg(message.header.stamp).nanoseconds
             with counters.lock:
                 counters.counts["/ctr/status"] += 1
+                counters.goal_at(stamp)
                 if counters.goal is None or not message.has_goal or \
                         stamp < counters.goal_time_ns + GOAL_GRACE_S * 1e9:
                     return

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -41,10 +42,24 @@ def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,
         message = PointStamped()
         message.header.frame_id = "ctr_base"
         message.point.x, message.point.y, message.point.z = (float(v) for v in goal)
-        publisher.publish(message)
-        done = probe.wait_for_messages(
-            "/ctr/status", timeout=timeout,
-            condition=lambda m: m.has_goal and m.success and m.steps > 0)[0]
+        # The policy subscribes volatile, and in lockstep says nothing before its first step:
+        # give it the goal until its first status shows that it has it.
+        deadline = time.monotonic() + 60
+        while not probe.messages["/ctr/status"]:
+            assert time.monotonic() < deadline, f"no status; stack output:\n{stack.output}"
+            publisher.publish(message)
+            try:
+                probe.wait_for_messages("/ctr/status", timeout=1.0)
+            except TimeoutError:
+                pass
+        try:
+            done = probe.wait_for_messages(
+                "/ctr/status", timeout=timeout,
+                condition=lambda m: m.has_goal and m.success and m.steps > 0)[0]
+        except TimeoutError as error:
+            raise AssertionError(f"{error}; last status: {probe.messages['/ctr/status'][-1:]}; "
+                                 f"{len(probe.messages['/ctr/tip_pose_true'])} true tips; "
+                                 f"stack output:\n{stack.output}") from None
         assert done.error <= tolerance and done.goal_tolerance == pytest.approx(tolerance)
         # The true tip, published after that status, is within the tolerance too.
         since = Time.from_msg(done.header.stamp)

@@ -35,6 +35,7 @@ ctr_trajectory_node:
     waypoints_file: ""
     period_s: 0.2                  # 20 steps of the 100 Hz controller per goal
     loop: true
+    lead_s: 1.0                    # each goal is sent this long before it is due
     frame_id: ctr_base
 
 ctr_policy_node:

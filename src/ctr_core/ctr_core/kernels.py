@@ -16,8 +16,9 @@ from pathlib import Path
 
 from ctr_core.robot import Robot, load_robot
 
-# How long a cached start-up takes at most, before the wait is announced as a compile.
-CACHED_LOAD_S = 1.0
+# How long loading cached kernels may take (about 1 s here, longer on a loaded machine) before
+# the wait is announced as a compile (about a minute).
+CACHED_LOAD_S = 3.0
 COLD_COMPILE_NOTE = ("compiling the model's numba kernels (no cache for this install yet): "
                      "about a minute; `python -m ctr_core.kernels` compiles them ahead")
 

@@ -6,11 +6,14 @@ transient-local, so a controller or recorder that starts later still gets them. 
 advances every ``period_s`` (default 0.2 s: 20 steps of a 100 Hz controller, as the paper's
 20 steps per goal) on the ROS clock (sim time with ``use_sim_time``), with no feedback from
 the robot. Goal i is stamped with the time it is due, T0 + i ``period_s`` (T0: the first
-valid clock time), and sent one period ahead, so that the controller, which takes a goal at
-its stamp, has it in time even on a sim clock that runs faster than real time.
+valid clock time), and sent ``lead_s`` ahead (at least one period), so that the controller,
+which takes a goal at its stamp, has it in time even on a sim clock that runs faster than real
+time on a loaded machine.
 """
 
 from __future__ import annotations
+
+import math
 
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
@@ -26,9 +29,6 @@ from ctr_ros_util import run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# The goal in force and the next one (sent a period ahead), for subscribers that start late.
-GOAL_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_POLL_S = 0.01  # how often to look for a valid clock at start (wall s)
 RESEND_S = 0.1  # how often the first goals go again while the clock stands (wall s)
 
@@ -49,6 +49,8 @@ class TrajectoryNode(Node):
             ("waypoints_file", "", "CSV of x,y,z rows (m) for path waypoints"),
             ("period_s", 0.2, "time per goal (s); default 20 steps of a 100 Hz controller"),
             ("loop", True, "start over after the last goal; false: hold the last goal"),
+            ("lead_s", 1.0, "how long before it is due each goal is sent (s; at least one "
+             "period)"),
             ("frame_id", "ctr_base", "frame of the goals (the robot base)"),
         )
         for name, default, description in declarations:
@@ -74,9 +76,14 @@ class TrajectoryNode(Node):
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self.period_ns = int(round(period * 1e9))
+        # Goals sent ahead: those due within lead_s, and at least the next one.
+        self.ahead = max(1, math.ceil(real("lead_s", value["lead_s"], 0.0) / period - 1e-9))
         self.sent = 0  # goals sent so far; goal i is due at start + i period
         self.start_ns: int | None = None
-        self.goal_publisher = self.create_publisher(PointStamped, "/ctr/goal", GOAL_QOS)
+        # Latched: the goal in force and the ones sent ahead, for subscribers that start late.
+        goal_qos = QoSProfile(depth=self.ahead + 1, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.goal_publisher = self.create_publisher(PointStamped, "/ctr/goal", goal_qos)
         self.path_publisher = self.create_publisher(Path, "/ctr/desired_path", LATCHED_QOS)
         self.timer = None
         self.resend_timer = None
@@ -89,22 +96,22 @@ class TrajectoryNode(Node):
         self.start_callback()
 
     def start_callback(self) -> None:
-        """Start the path at the first valid clock time: the path, goals 0 and 1, then one
-        goal a period."""
+        """Start the path at the first valid clock time: the path, the goals due within the
+        lead, then one goal a period."""
         now = self.get_clock().now().nanoseconds
         if self.start_ns is not None or now <= 0:
             return
         self.start_timer.cancel()
         self.start_ns = now
         self.publish_path()
-        self.first_goals = [self.publish_goal(), self.publish_goal()]
+        self.first_goals = [self.publish_goal() for _ in range(self.ahead + 1)]
         self.timer = self.create_timer(self.period_ns * 1e-9, self.timer_callback)
         self.resend_timer = self.create_timer(RESEND_S, self.resend_callback,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self.description)
 
     def resend_callback(self) -> None:
-        """Send the first two goals again while the clock stands at the start. A lockstep sim
+        """Send the first goals again while the clock stands at the start. A lockstep sim
         clock does not move before the controller has a goal, and a controller that matched
         after they were sent would otherwise never get one."""
         if self.get_clock().now().nanoseconds != self.start_ns:
