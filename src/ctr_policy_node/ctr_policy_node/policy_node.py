@@ -73,6 +73,8 @@ from ctr_ros_util import run_node
 
 RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 NAN_POINT = (math.nan, math.nan, math.nan)
+# Goals received ahead of their time that are kept (a trajectory sends some tens ahead).
+MAX_PENDING_GOALS = 1000
 
 
 @dataclass
@@ -267,6 +269,10 @@ class PolicyNode(Node):
                 f"{self.answered.nanoseconds * 1e-9:.3f} s was answered: taken late "
                 f"({self.late_goals} so far)", throttle_duration_sec=1.0)
         self.pending_goals.append((stamp, goal, topic))
+        if len(self.pending_goals) > MAX_PENDING_GOALS:  # e.g. goals stamped far ahead
+            del self.pending_goals[0]
+            self._reject(f"goal dropped: more than {MAX_PENDING_GOALS} goals wait for their "
+                         "time")
         self.activate_due_goals()
 
     def activate_due_goals(self) -> None:
