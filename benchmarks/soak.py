@@ -48,6 +48,7 @@ NODES = ("ctr_sim_node", "ctr_trajectory_node", "ctr_policy_node")
 FLOOD_RATE_HZ = 1000.0
 GOAL_GRACE_S = 0.1
 STALE_S = 1.0
+GOAL_QUEUE = 10_000  # the probe's goal subscription: 10 s of the 1 kHz flood
 MAX_LATE_FRACTION = 0.01
 MIN_RATE_FRACTION = 0.5
 MAX_RSS_GROWTH = 0.10
@@ -221,9 +222,12 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
         node.create_subscription(JointState, "/ctr/joint_states",
                                  counter("/ctr/joint_states"), qos_profile_sensor_data)
         node.create_subscription(ControllerStatus, "/ctr/status", status_callback, reliable)
-        # Depth 1: the probe needs the latest goal only (the flood would swamp a deeper queue).
-        node.create_subscription(PointStamped, "/ctr/goal", goal_callback,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        # Every goal: the trajectory node sends each one lead_s before it is due, so one the
+        # probe dropped during the flood could come into force after it (a deep queue: the
+        # callback only appends).
+        node.create_subscription(
+            PointStamped, "/ctr/goal", goal_callback,
+            QoSProfile(depth=GOAL_QUEUE, reliability=ReliabilityPolicy.RELIABLE))
 
         stack.wait_for(r"\[sim\].*simulating", timeout=120)
         stack.wait_for(r"\[trajectory\].*goals", timeout=120)
