@@ -254,3 +254,24 @@ class TopicProbe:
     def __exit__(self, *exc_info) -> None:
         self.context.try_shutdown()
         self._thread.join(5.0)
+
+
+def goal_message(point, frame_id: str = "ctr_base"):
+    """A ``geometry_msgs/PointStamped`` goal at ``point`` (m), stamp zero (in force at once)."""
+    from geometry_msgs.msg import PointStamped
+
+    message = PointStamped()
+    message.header.frame_id = frame_id
+    message.point.x, message.point.y, message.point.z = (float(v) for v in point)
+    return message
+
+
+def wait_future(future, timeout: float = 60.0):
+    """The result of an rclpy future that a :class:`TopicProbe` thread spins; fail after
+    ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no answer within {timeout} s")
+        time.sleep(0.01)
+    return future.result()

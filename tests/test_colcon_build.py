@@ -12,7 +12,6 @@ import os
 import shlex
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from launch_standins import entities, load_launch_description
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, TopicProbe, ros_env
+from rosutil import NodeProcess, TopicProbe, goal_message, ros_env, wait_future
 
 import ctr_core
 from ctr_interfaces.action import Reach
@@ -124,13 +123,6 @@ def _goal(seed: int) -> np.ndarray:
     return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
 
 
-def _point(goal: np.ndarray) -> PointStamped:
-    message = PointStamped()
-    message.header.frame_id = "ctr_base"
-    message.point.x, message.point.y, message.point.z = (float(v) for v in goal)
-    return message
-
-
 def _wait_true_tip_within(probe: TopicProbe, goal: np.ndarray, tolerance: float,
                           timeout: float) -> None:
     def within(message: PoseStamped) -> bool:
@@ -155,16 +147,16 @@ def test_the_installed_default_policy_node_drives_the_installed_sim(
         sim.wait_for("simulating", timeout=120)
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         topic_goal, reach_goal = (_goal(seed) for seed in GOAL_SEEDS)
-        probe.publisher("/ctr/goal", PointStamped, RELIABLE).publish(_point(topic_goal))
+        probe.publisher("/ctr/goal", PointStamped, RELIABLE).publish(goal_message(topic_goal))
         _wait_true_tip_within(probe, topic_goal, 1e-3, timeout=60)
 
         client = ActionClient(probe.node, Reach, "/ctr/reach")
         assert client.wait_for_server(timeout_sec=30)
-        request = Reach.Goal(target=_point(reach_goal))
+        request = Reach.Goal(target=goal_message(reach_goal))
         request.timeout.sec = 30
-        handle = _done(client.send_goal_async(request))
+        handle = wait_future(client.send_goal_async(request))
         assert handle.accepted
-        answer = _done(handle.get_result_async())
+        answer = wait_future(handle.get_result_async())
         assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.error_msg
         assert answer.result.success and answer.result.error <= 1e-3
         _wait_true_tip_within(probe, reach_goal, 1e-3, timeout=10)
@@ -183,11 +175,3 @@ def test_the_venv_executables_still_work_with_the_install_sourced(
     command = sourced(install, f"{VENV / 'bin' / 'ctr_launch'} controller:=mpc", tmp_path)
     run = subprocess.run(command, env=environment, capture_output=True, text=True, timeout=60)
     assert run.returncode == 2 and "controller must be one of" in run.stderr, run.stderr
-
-
-def _done(future, timeout: float = 60.0):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, f"no answer within {timeout} s"
-        time.sleep(0.01)
-    return future.result()

@@ -16,7 +16,7 @@ from nav_msgs.msg import Path
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.time import Time
-from rosutil import NodeProcess, TopicProbe, executable
+from rosutil import NodeProcess, TopicProbe, executable, goal_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
@@ -52,13 +52,6 @@ def _newer(probe: TopicProbe, topic: str, time: Time):
     had done by then)."""
     return probe.wait_for_messages(
         topic, condition=lambda m: Time.from_msg(m.header.stamp) > time)[0]
-
-
-def _goal_message(goal: np.ndarray) -> PointStamped:
-    message = PointStamped()
-    message.header.frame_id = "ctr_base"
-    message.point.x, message.point.y, message.point.z = (float(v) for v in goal)
-    return message
 
 
 def _counters(message: DiagnosticArray) -> dict[str, int]:
@@ -209,7 +202,7 @@ def test_status_before_any_measurement_and_clicked_point_goals() -> None:
                                            first.goal.x))
         # RViz's Publish Point tool: a goal on /clicked_point is taken like one on /ctr/goal.
         clicked = probe.publisher("/clicked_point", PointStamped, RELIABLE)
-        clicked.publish(_goal_message(np.array([0.05, 0.0, 0.2])))
+        clicked.publish(goal_message(np.array([0.05, 0.0, 0.2])))
         status = probe.wait_for_messages("/ctr/status", timeout=60.0,
                                          condition=lambda m: m.has_goal)[0]
         assert (status.goal.x, status.goal.y, status.goal.z) == (0.05, 0.0, 0.2)

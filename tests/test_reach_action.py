@@ -19,7 +19,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, TopicProbe, executable
+from rosutil import NodeProcess, TopicProbe, executable, goal_message, wait_future
 
 import ctr_core
 from ctr_interfaces.action import Reach
@@ -38,29 +38,13 @@ def _reachable_goal(seed: int) -> np.ndarray:
     return ctr_core.load_robot().sample_tip(np.random.default_rng(seed), min_z=0.1).position
 
 
-def _wait(future, timeout: float = TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"no answer within {timeout} s")
-        time.sleep(0.01)
-    return future.result()
-
-
-def _point(target: np.ndarray, frame: str = "ctr_base") -> PointStamped:
-    message = PointStamped()
-    message.header.frame_id = frame
-    message.point.x, message.point.y, message.point.z = (float(v) for v in target)
-    return message
-
-
 def _motionless(commands: list[JointDelta]) -> bool:
     return all(not any(m.delta_translation) and not any(m.delta_rotation) for m in commands)
 
 
 def _reach_goal(target: np.ndarray, tolerance: float = 0.0, timeout_s: float = 0.0,
                 frame: str = "ctr_base") -> Reach.Goal:
-    goal = Reach.Goal(target=_point(target, frame), tolerance=tolerance)
+    goal = Reach.Goal(target=goal_message(target, frame), tolerance=tolerance)
     goal.timeout.sec = int(timeout_s)
     goal.timeout.nanosec = int(round((timeout_s - int(timeout_s)) * 1e9))
     return goal
@@ -84,12 +68,12 @@ class Stack:
     def reset(self) -> None:
         """Back to full extension, with no goal in the controller."""
         mark = self.mark()
-        assert _wait(self.reset_client.call_async(Reset.Request(use_joints=False))).success
+        assert wait_future(self.reset_client.call_async(Reset.Request(use_joints=False))).success
         self.after(mark, "/ctr/status", condition=lambda m: not m.has_goal)
 
     def send(self, goal: Reach.Goal, feedback: list | None = None):
         callback = None if feedback is None else (lambda m: feedback.append(m.feedback))
-        return _wait(self.client.send_goal_async(goal, feedback_callback=callback))
+        return wait_future(self.client.send_goal_async(goal, feedback_callback=callback))
 
     def mark(self) -> dict[str, int]:
         """How many messages each topic has had so far: a point to wait from."""
@@ -130,7 +114,7 @@ def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> No
     feedback: list = []
     handle = stack.send(_reach_goal(target, timeout_s=30.0), feedback)
     assert handle.accepted
-    answer = _wait(handle.get_result_async())
+    answer = wait_future(handle.get_result_async())
     result = answer.result
     assert answer.status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
     assert result.success and result.error_code == Reach.Result.NONE
@@ -171,9 +155,9 @@ def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
     assert handle.accepted
     started = stack.mark()
     assert not _motionless(stack.after(started, "/ctr/joint_delta", count=5))
-    answer = _wait(handle.cancel_goal_async())
+    answer = wait_future(handle.cancel_goal_async())
     assert answer.goals_canceling, "the cancel request was refused"
-    final = _wait(handle.get_result_async())
+    final = wait_future(handle.get_result_async())
     assert final.status == GoalStatus.STATUS_CANCELED
     assert not final.result.success and final.result.error_code == Reach.Result.CANCELED
     assert feedback
@@ -184,7 +168,7 @@ def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
 def test_a_reach_times_out(stack: Stack) -> None:
     stack.reset()
     handle = stack.send(_reach_goal(UNREACHABLE, timeout_s=0.5))
-    answer = _wait(handle.get_result_async())
+    answer = wait_future(handle.get_result_async())
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.TIMEOUT
     assert "timed out" in answer.result.error_msg and answer.result.error > 0.05
@@ -194,8 +178,8 @@ def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> N
     stack.reset()
     first = stack.send(_reach_goal(UNREACHABLE))
     stack.after(stack.mark(), "/ctr/joint_delta", count=2)
-    stack.goal_publisher.publish(_point(UNREACHABLE * 0.5))
-    answer = _wait(first.get_result_async())
+    stack.goal_publisher.publish(goal_message(UNREACHABLE * 0.5))
+    answer = wait_future(first.get_result_async())
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "/ctr/goal" in answer.result.error_msg
@@ -206,9 +190,9 @@ def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> N
     second = stack.send(_reach_goal(UNREACHABLE))
     stack.after(stack.mark(), "/ctr/joint_delta", count=2)
     third = stack.send(_reach_goal(UNREACHABLE * 0.9))
-    answer = _wait(second.get_result_async())
+    answer = wait_future(second.get_result_async())
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "new reach goal" in answer.result.error_msg
-    _wait(third.cancel_goal_async())
-    assert _wait(third.get_result_async()).status == GoalStatus.STATUS_CANCELED
+    wait_future(third.cancel_goal_async())
+    assert wait_future(third.get_result_async()).status == GoalStatus.STATUS_CANCELED

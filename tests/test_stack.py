@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-from rosutil import NodeProcess, TopicProbe, executable
+from rosutil import NodeProcess, TopicProbe, executable, goal_message
 
 import ctr_core
 from ctr_core.joints import joints_from_named
@@ -39,9 +39,7 @@ def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
-        message = PointStamped()
-        message.header.frame_id = "ctr_base"
-        message.point.x, message.point.y, message.point.z = (float(v) for v in goal)
+        message = goal_message(goal)
         # The policy subscribes volatile, and in lockstep says nothing before its first step:
         # give it the goal until its first status shows that it has it.
         deadline = time.monotonic() + 60

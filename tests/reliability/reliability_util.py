@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosutil import NodeProcess, TopicProbe, executable
 
@@ -78,13 +78,6 @@ def write_random_policy(folder: Path, *, representation: str = "egocentric",
 def position(message: PoseStamped) -> np.ndarray:
     point = message.pose.position
     return np.array([point.x, point.y, point.z])
-
-
-def goal_message(point, frame_id: str = "ctr_base") -> PointStamped:
-    message = PointStamped()
-    message.header.frame_id = frame_id
-    message.point.x, message.point.y, message.point.z = (float(v) for v in point)
-    return message
 
 
 def delta_message(delta) -> JointDelta:

@@ -11,8 +11,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.time import Time
-from reliability_util import (RELIABLE, counters, cpu_seconds, goal_message, reachable_goal,
-                              rss_kib, running_loop)
+from reliability_util import (RELIABLE, counters, cpu_seconds, reachable_goal, rss_kib,
+                              running_loop)
+from rosutil import goal_message
 
 from ctr_interfaces.msg import ControllerStatus
 

@@ -12,9 +12,9 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
-from reliability_util import (RELIABLE, goal_message, position, reachable_goal, running_loop,
+from reliability_util import (RELIABLE, position, reachable_goal, running_loop,
                               wait_for_publisher)
-from rosutil import NodeProcess, TopicProbe
+from rosutil import NodeProcess, TopicProbe, goal_message
 
 from ctr_interfaces.msg import ControllerStatus
 

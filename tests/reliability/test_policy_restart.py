@@ -11,9 +11,8 @@ import time
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.time import Time
-from reliability_util import (JACOBIAN_POLICY, RELIABLE, goal_message, position, reachable_goal,
-                              running_loop)
-from rosutil import NodeProcess, TopicProbe
+from reliability_util import JACOBIAN_POLICY, RELIABLE, position, reachable_goal, running_loop
+from rosutil import NodeProcess, TopicProbe, goal_message
 
 import ctr_core
 
