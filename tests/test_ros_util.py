@@ -12,6 +12,7 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Empty
 
+from ctr_core.parameters import ParameterError
 from ctr_ros_util import run_node
 from ctr_ros_util.node_main import drop_half_built_rclpy_futures
 
@@ -58,6 +59,28 @@ class _InterruptHiddenByAnError(Node):
             pass
         assert rclpy.ok()
         raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+
+class _BadParameter(Node):
+    """A node whose constructor fails on a parameter after it has created entities."""
+
+    built: list[Node] = []
+
+    def __init__(self) -> None:
+        super().__init__("bad_parameter")
+        _BadParameter.built.append(self)
+        self.create_publisher(Empty, "ros_util_test", 1)
+        raise ParameterError("substeps must be >= 1, got 0")
+
+
+def test_a_bad_parameter_exits_with_status_2_and_destroys_the_half_built_node(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        run_node(_BadParameter, "test_node", args=[])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err == "test_node: error: substeps must be >= 1, got 0\n"
+    # Destroyed before shutdown, not left to the collector (which could hang the exit).
+    (node,) = _BadParameter.built
+    assert list(node.publishers) == [] and not rclpy.ok()
 
 
 def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,14 +132,21 @@ def outcomes(tmp_path_factory) -> list[Outcome]:
             while pending and len(running) < CONCURRENT_STARTS:
                 index, (name, arguments, _) = pending.pop(0)
                 arguments = [argument.format(**files) for argument in arguments]
-                running[index] = (NodeProcess([executable(name), "--ros-args", *arguments]),
-                                  time.monotonic())
+                # faulthandler: a start that hangs prints every thread's stack on SIGABRT
+                running[index] = (NodeProcess([executable(name), "--ros-args", *arguments],
+                                              PYTHONFAULTHANDLER="1"), time.monotonic())
             for index, (node, started) in list(running.items()):
                 code = node.process.poll()
                 overdue = time.monotonic() - started > 60.0
                 if code is None and not overdue:
                     continue
-                node.stop(signal.SIGKILL)  # only if still running after 60 s
+                if code is None:  # still running after 60 s: where it hangs, then kill it
+                    node.process.send_signal(signal.SIGABRT)
+                    try:
+                        node.process.wait(5.0)
+                    except subprocess.TimeoutExpired:
+                        pass
+                node.stop(signal.SIGKILL)
                 results[index] = Outcome(code, time.monotonic() - started, list(node.lines))
                 del running[index]
             time.sleep(0.05)  # polling the exit codes of child processes

@@ -68,7 +68,14 @@ def recording_interrupts() -> Iterator[threading.Event]:
             signal.signal(signal.SIGINT, previous)
 
 
-def run_node(make_node: Callable[[], Node], executable: str,
+def destroy_even_half_built(node: Node) -> None:
+    """Destroy ``node``, also one whose constructor raised after ``Node.__init__``."""
+    if "_type_description_service" not in vars(node):
+        return  # Node.__init__ itself failed (it creates this last): nothing of it to destroy
+    node.destroy_node()
+
+
+def run_node(node_class: type[Node], executable: str,
              args: list[str] | None = None) -> None:
     """Create the node and spin it until Ctrl-C or an external shutdown.
 
@@ -77,7 +84,7 @@ def run_node(make_node: Callable[[], Node], executable: str,
     (Ctrl-C or SIGTERM racing a timer callback that publishes), or after a Ctrl-C (one that
     interrupted rclpy taking a message), is part of the shutdown; anything else propagates.
 
-    :param make_node: the node's constructor (it reads and checks its parameters)
+    :param node_class: the node's class (its constructor reads and checks its parameters)
     :param executable: the name the error line starts with
     :param args: ROS arguments (``None``: ``sys.argv``)
     """
@@ -85,9 +92,12 @@ def run_node(make_node: Callable[[], Node], executable: str,
         sys.unraisablehook = drop_half_built_rclpy_futures(sys.unraisablehook)
     with recording_interrupts() as interrupt:
         rclpy.init(args=args)
-        node = None
+        # Bound before its __init__ runs, so that a node whose parameters fail is destroyed
+        # too: left to the garbage collector after shutdown, its DDS entities can hang the
+        # process's exit (rclpy destroys a node's entities eagerly for the same reason).
+        node = node_class.__new__(node_class)
         try:
-            node = make_node()
+            node.__init__()
             rclpy.spin(node)
         except (ParameterError, ParameterException) as error:
             print(f"{executable}: error: {error}", file=sys.stderr)
@@ -102,6 +112,5 @@ def run_node(make_node: Callable[[], Node], executable: str,
             if rclpy.ok() and not interrupted(error) and not interrupt.is_set():
                 raise
         finally:
-            if node is not None:
-                node.destroy_node()
+            destroy_even_half_built(node)
             rclpy.try_shutdown()
