@@ -248,6 +248,32 @@ class TopicProbe:
             time.sleep(0.02)
         return publisher
 
+    def give_goal(self, publisher, goal, timeout: float = 30.0):
+        """Publish ``goal`` (stamp zero) on ``publisher`` until a ``/ctr/status`` received
+        after the call shows it in force, and return that status (the probe must subscribe
+        to ``/ctr/status``). One publish can be lost: the publisher's match may have been a
+        subscriber of a node already gone (DDS forgets one only when its lease runs out), or
+        a node that subscribes volatile may not have matched it yet."""
+        wanted = [float(v) for v in goal]
+        since = len(self.messages["/ctr/status"])
+
+        def in_force(status) -> bool:
+            return status.has_goal and [status.goal.x, status.goal.y, status.goal.z] == wanted
+
+        def shown() -> object:
+            return next((status for status in self.messages["/ctr/status"][since:]
+                         if in_force(status)), None)
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            publisher.publish(goal_message(goal))
+            with self._lock:  # a Condition, notified on every message
+                status = self._lock.wait_for(shown, timeout=1.0)
+            if status is not None:
+                return status
+        raise TimeoutError(f"goal {wanted} not in force within {timeout} s; last status: "
+                           f"{self.messages['/ctr/status'][-1:]}")
+
     def __enter__(self) -> "TopicProbe":
         return self
 

@@ -1,6 +1,7 @@
-"""Goals at 1 kHz for 10 s (issue item 7, the part in ``make test``; the 10-minute soak is
-``benchmarks/soak.py``): the policy node (jacobian) keeps commanding near its rate, its memory
-stays flat, and when the flood stops the goal in force is the last one published."""
+"""Goals at 1 kHz for 10 s (the part in ``make test``; the long soak is
+``benchmarks/soak.py``), with the jacobian controller and with the shipped default policy: the
+policy node keeps commanding near its rate, its memory stays flat, and when the flood stops
+the goal in force is the last one published."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import time
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.time import Time
@@ -32,12 +34,13 @@ MIN_GOAL_RATE_HZ = 500.0
 MAX_RSS_GROWTH = 0.10
 
 
-def test_goal_flood_keeps_rate_memory_and_latest_goal() -> None:
+@pytest.mark.parametrize("controller", ["jacobian", "policy"])
+def test_goal_flood_keeps_rate_memory_and_latest_goal(controller: str) -> None:
     centre = reachable_goal(10)
-    with running_loop() as (sim, policy, probe):
+    with running_loop(controller=controller) as (sim, policy, probe):
         probe.subscribe("/diagnostics", DiagnosticArray, 10)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
-        publisher.publish(goal_message(centre))
+        probe.give_goal(publisher, centre)
         probe.wait_for_messages("/ctr/joint_delta", timeout=60)
         baseline_started = time.monotonic()
         baseline_cpu = cpu_seconds(policy.process.pid)

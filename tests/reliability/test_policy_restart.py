@@ -1,18 +1,17 @@
-"""The policy node killed and restarted (issue item 5): with the loop running towards a goal,
-SIGKILL the policy node. The sim lives on, keeps its state and keeps publishing, and with no
-controller the robot does not move. A new policy node, given the goal again, resumes the loop
-and reaches it."""
+"""The policy node killed and restarted, with the jacobian controller and with the shipped
+default policy: with the loop running towards a goal, SIGKILL the policy node. The sim lives
+on, keeps its state and keeps publishing, and with no controller the robot does not move. A
+new policy node, given the goal again, resumes the loop and reaches it."""
 
 from __future__ import annotations
 
 import signal
-import time
-
 import numpy as np
+import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.time import Time
-from reliability_util import JACOBIAN_POLICY, RELIABLE, position, reachable_goal, running_loop
-from rosutil import NodeProcess, TopicProbe, goal_message
+from reliability_util import CONTROLLERS, RELIABLE, position, reachable_goal, running_loop
+from rosutil import NodeProcess, TopicProbe
 
 import ctr_core
 
@@ -26,13 +25,18 @@ def _now(probe: TopicProbe) -> int:
     return probe.node.get_clock().now().nanoseconds
 
 
-def test_policy_node_killed_and_restarted() -> None:
-    goal = reachable_goal(12)  # some 50 steps from full extension
+# Goals some 50 (jacobian) and 21 (the default policy) steps from full extension.
+GOAL_SEED = {"jacobian": 12, "policy": 17}
+
+
+@pytest.mark.parametrize("controller", ["jacobian", "policy"])
+def test_policy_node_killed_and_restarted(controller: str) -> None:
+    goal = reachable_goal(GOAL_SEED[controller])
     home = ctr_core.load_robot().forward(np.zeros(6)).position
-    with running_loop(policy_name="policy 1") as (sim, policy, probe):
+    with running_loop(policy_name="policy 1", controller=controller) as (sim, policy, probe):
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
-        publisher.publish(goal_message(goal))
+        probe.give_goal(publisher, goal)
         probe.wait_for_messages("/ctr/status", timeout=60,
                                 condition=lambda m: m.has_goal and m.steps >= 2)
         assert policy.stop(signal.SIGKILL) == -signal.SIGKILL
@@ -50,20 +54,11 @@ def test_policy_node_killed_and_restarted() -> None:
         assert sim.process.poll() is None, sim.output
         assert not probe.wait_for_messages("/ctr/joint_delta", 0, condition=_after(settle))
 
-        with NodeProcess(JACOBIAN_POLICY, name="policy 2") as restarted:
+        with NodeProcess(CONTROLLERS[controller], name="policy 2") as restarted:
             restarted.wait_for("waiting for a goal", timeout=60)
             started = _now(probe)
-            # The new node subscribes volatile: give it the goal until it has taken it.
-            deadline = time.monotonic() + 30
-            while not any(m.has_goal for m in probe.wait_for_messages(
-                    "/ctr/status", 0, condition=_after(started))):
-                assert time.monotonic() < deadline, restarted.output
-                publisher.publish(goal_message(goal))
-                try:
-                    probe.wait_for_messages("/ctr/status", timeout=1.0, condition=lambda m: (
-                        _after(started)(m) and m.has_goal))
-                except TimeoutError:
-                    pass  # not matched yet: publish again
+            taken = probe.give_goal(publisher, goal)  # a status of the new node: it had none
+            assert _after(started)(taken)
             done = probe.wait_for_messages(
                 "/ctr/status", timeout=60, condition=lambda m: (
                     _after(started)(m) and m.has_goal and m.success and m.steps > 0))[0]

@@ -26,6 +26,15 @@ bool has_goal
 # success false, while false.
 bool has_measurement
 
+# What the controller is doing, and why it sends no command when it does not: one of
+# STATE_*. reason says it in words (empty while STATE_CONTROLLING).
+uint8 STATE_NO_MEASUREMENT=0    # no joint or tip measurement yet
+uint8 STATE_NO_GOAL=1           # measurements, but no goal (or a reach ended)
+uint8 STATE_CONTROLLING=2       # stepping towards the goal
+uint8 STATE_MEASUREMENT_STALE=3 # none for measurement_timeout_s (wall time): no commands
+uint8 state
+string reason
+
 # Name of the controller that produced this status (e.g. the policy's name).
 string controller
 

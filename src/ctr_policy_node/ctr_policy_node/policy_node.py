@@ -21,7 +21,14 @@ another goal preempts it (aborted, saying why); at the end of a reach that was n
 the robot stands still with no goal.
 
 Until the first joint and tip measurements arrive, ``/ctr/status`` says ``has_measurement``
-false and its tip and error are NaN.
+false and its tip and error are NaN. Its ``state`` and ``reason`` say what the controller
+does and why it sends nothing when it does not. When no joint or tip measurement has come for
+``measurement_timeout_s`` of wall time (the sim died, or the network), the measurements are
+stale: no command goes out, the status says so (also in lockstep, where the ROS clock then
+stands still), and control resumes with the next measurements. A measurement stamped before
+the state already answered means a new timeline (a lockstep sim restarted from time zero):
+the node forgets the old measurements and waiting goals and starts over from the new state,
+keeping the goal in force.
 
 A goal on a topic takes effect at its stamp: at once when it is zero or not later than the
 latest measurement, else with the first measurement stamped at or after it (the trajectory
@@ -52,6 +59,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -116,6 +124,8 @@ class PolicyNode(Node):
              "Point tool)"),
             ("lockstep", False, "answer every state (a lockstep sim waits for each answer); "
              "false: at most rate_hz steps a second"),
+            ("measurement_timeout_s", 0.5, "wall time without a joint or tip measurement after "
+             "which the measurements are stale and no command goes out (s)"),
         )
         for name, default, description in declarations:
             self.declare_parameter(name, default, ParameterDescriptor(
@@ -128,6 +138,8 @@ class PolicyNode(Node):
         self.frame_id = str(value["frame_id"]) or "ctr_base"
         clicked_point_goals = boolean("clicked_point_goals", value["clicked_point_goals"])
         self.lockstep = boolean("lockstep", value["lockstep"])
+        self.measurement_timeout = real("measurement_timeout_s", value["measurement_timeout_s"],
+                                        0.0, strict=True)
         representation = str(value["representation"]) or None
         if representation is not None:
             choice("representation", representation, [kind.value for kind in Representation])
@@ -167,6 +179,10 @@ class PolicyNode(Node):
         self.joints_stamp: Time | None = None
         self.tip: np.ndarray | None = None
         self.tip_stamp: Time | None = None
+        # Wall (monotonic) times the latest joints and tip arrived: in lockstep the ROS clock
+        # stands still when the sim is gone, so staleness is judged on wall time.
+        self.received = {"joints": math.nan, "tip": math.nan}
+        self.silent_since: float | None = None  # while stale: when the last one came
         self.goal: np.ndarray | None = None
         self.last_command: Time | None = None  # when it was sent (node clock)
         self.answered: Time | None = None  # the stamp of the state it answered
@@ -196,6 +212,9 @@ class PolicyNode(Node):
             self, Reach, "/ctr/reach", execute_callback=self.execute_reach_callback,
             goal_callback=self.reach_goal_callback, cancel_callback=self.reach_cancel_callback)
         self.timer = self.create_timer(1.0 / rate, self.control_callback)
+        self.watchdog_timer = self.create_timer(
+            min(0.1, self.measurement_timeout / 2.0), self.watch_measurements,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         limit = None if self.runtime is None else self.runtime.goal_distance_limit
         self.get_logger().info(
             f"controller {self.name} at {rate:g} Hz, tolerance {self.goal_tolerance * 1e3:g} mm"
@@ -223,8 +242,10 @@ class PolicyNode(Node):
         if not np.all(np.isfinite(joints)):
             self._reject("joint_states ignored: not finite")
             return
-        self.joints = joints
-        self.joints_stamp = Time.from_msg(message.header.stamp)
+        stamp = Time.from_msg(message.header.stamp)
+        self.restart_if_time_went_back(stamp)
+        self.joints, self.joints_stamp = joints, stamp
+        self.note_measurement("joints")
         self.step_if_due()
 
     def tip_callback(self, message: PoseStamped) -> None:
@@ -233,9 +254,55 @@ class PolicyNode(Node):
         if not np.all(np.isfinite(tip)):
             self._reject("tip_pose ignored: not finite")
             return
-        self.tip = tip
-        self.tip_stamp = Time.from_msg(message.header.stamp)
+        stamp = Time.from_msg(message.header.stamp)
+        self.restart_if_time_went_back(stamp)
+        self.tip, self.tip_stamp = tip, stamp
+        self.note_measurement("tip")
         self.step_if_due()
+
+    def restart_if_time_went_back(self, stamp: Time) -> None:
+        """A measurement stamped before the state last answered comes from a new timeline (a
+        lockstep sim restarted, its clock from zero): forget the old one's measurements,
+        answers and waiting goals, and start over from the new sim's state. The goal in force
+        stays."""
+        if self.answered is None or stamp >= self.answered:
+            return
+        self.get_logger().warning(
+            f"measurement stamped {stamp.nanoseconds * 1e-9:.3f} s, before the state of "
+            f"{self.answered.nanoseconds * 1e-9:.3f} s already answered: the sim restarted; "
+            f"starting over from its state ({len(self.pending_goals)} waiting goals dropped)")
+        self.joints = self.joints_stamp = self.tip = self.tip_stamp = None
+        self.answered = self.last_command = self.next_step = None
+        self.pending_goals = []
+
+    def note_measurement(self, which: str) -> None:
+        """Record when a measurement arrived; say so when it ends a stale spell."""
+        self.received[which] = time.monotonic()
+        if self.silent_since is not None and not self.measurement_stale():
+            self.get_logger().info(
+                f"measurements back after {self.received[which] - self.silent_since:.2f} s "
+                "without: controlling again")
+            self.silent_since = None
+
+    def measurement_silence(self) -> float:
+        """Wall time since the older of the latest joints and tip arrived (s); NaN before
+        both have."""
+        return time.monotonic() - min(self.received.values())
+
+    def measurement_stale(self) -> bool:
+        return self.measurement_silence() > self.measurement_timeout  # False while NaN
+
+    def watch_measurements(self) -> None:
+        """On wall time: notice measurements going stale, say so once, and publish the status
+        (the ROS clock, and so the control timer, stands still in lockstep without a sim)."""
+        if not self.measurement_stale():
+            return
+        if self.silent_since is None:
+            self.silent_since = min(self.received.values())
+            self.get_logger().warning(
+                f"no measurement for {self.measurement_timeout:g} s: sending no commands "
+                "until they are back")
+        self.publish_status()
 
     def goal_problem(self, goal: np.ndarray, frame: str) -> str | None:
         """Why a goal (m, in ``frame``) cannot be taken, or None if it can."""
@@ -398,7 +465,7 @@ class PolicyNode(Node):
     def step_if_due(self) -> bool:
         """Step now if there is a goal, fresh measurements, and the period is over (in
         lockstep: on every fresh state, once a first goal has come)."""
-        if not self._fresh():
+        if not self._fresh() or self.measurement_stale():
             return False
         self.activate_due_goals()
         if self.goal is None and not (self.lockstep and self.answered is not None):
@@ -477,12 +544,26 @@ class PolicyNode(Node):
         status.error = math.nan if self.goal is None else self.tip_error(self.goal)
         status.goal_tolerance = self.tolerance
         status.success = bool(status.error <= self.tolerance)  # False while NaN
+        status.state, status.reason = self.state()
         status.controller = self.name
         status.steps = self.steps
         status.rejected_commands = self.rejected
         status.step_time = self.step_time
         status.measurement_age = self.measurement_age
         self.status_publisher.publish(status)
+
+    def state(self) -> tuple[int, str]:
+        """The status's state constant and its reason in words."""
+        if self.joints is None or self.tip is None:
+            return (ControllerStatus.STATE_NO_MEASUREMENT,
+                    "waiting for the first joint and tip measurements")
+        if self.measurement_stale():
+            return (ControllerStatus.STATE_MEASUREMENT_STALE,
+                    f"no measurement for {self.measurement_silence():.2f} s (more than "
+                    f"measurement_timeout_s {self.measurement_timeout:g}): sending no commands")
+        if self.goal is None:
+            return ControllerStatus.STATE_NO_GOAL, "waiting for a goal"
+        return ControllerStatus.STATE_CONTROLLING, ""
 
 
 def point_array(point) -> np.ndarray:
