@@ -155,3 +155,31 @@ def test_a_recording_stopped_before_the_sim_was_up_is_warned_about(capsys) -> No
     stack.ready["sim"].set()
     assert launcher.supervise(stack, interrupted, duration=None, recording=True) == 0
     assert "warning" not in capsys.readouterr().out
+
+
+def test_an_optional_node_that_exits_leaves_the_stack_running(capsys) -> None:
+    """The recorder killed: said, with how to recover its bag, and the loop goes on (status 1
+    at the end: the recording asked for is incomplete); a loop node's exit stops the stack."""
+    import os
+    import sys
+    import threading
+
+    stack = launcher.Stack(environment=dict(os.environ))
+    stack.start("record", [sys.executable, "-c", "import os; os.kill(os.getpid(), 9)"])
+    stack.start("sim", [sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        stack.processes["record"].wait(30)
+        assert launcher.supervise(stack, threading.Event(), duration=0.5, recording=True) == 1
+        out = capsys.readouterr().out
+        assert "[ctr_launch] record exited with status -9: the stack goes on without it; " \
+               "its bag lacks" in out and "ctr_record --reindex BAG" in out
+        assert stack.processes["sim"].poll() is None  # still running at the end
+        assert out.count("record exited") == 1
+    finally:
+        stack.stop()
+
+    stack = launcher.Stack(environment=dict(os.environ))
+    stack.start("sim", [sys.executable, "-c", "raise SystemExit(3)"])
+    stack.processes["sim"].wait(30)
+    assert launcher.supervise(stack, threading.Event(), duration=30.0, recording=False) == 1
+    assert "[ctr_launch] sim exited with status 3: stopping the stack" in capsys.readouterr().out

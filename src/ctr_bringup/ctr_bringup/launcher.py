@@ -66,6 +66,10 @@ RECORDER = NodeSpec("record", PACKAGE, "ctr_record")
 RVIZ = NodeSpec("rviz", "rviz2", "rviz2")
 # Stop the controller first (no commands to a stopping sim), the recorder last.
 STOP_ORDER = ("rviz", "policy", "trajectory", "sim", "record")
+# Nodes the loop does not need: when one exits the rest of the stack goes on.
+OPTIONAL_NODES = ("record", "rviz")
+RECORDER_GONE_HINT = ("; its bag lacks what came after its last flush and its metadata: "
+                      "ctr_record --reindex BAG makes it readable")
 RVIZ_FILE = "ctr.rviz"
 # How long the stack may take to come up before the launcher says what it waits for.
 SLOW_START_S = 5.0
@@ -228,6 +232,7 @@ class Stack:
         self._print_lock = threading.Lock()
         self._readers: list[threading.Thread] = []
         self.stopping = False
+        self.gone: dict[str, int] = {}  # optional nodes that exited: their exit codes
 
     def say(self, label: str, line: str) -> None:
         with self._print_lock:
@@ -271,10 +276,11 @@ class Stack:
         return [label for label, event in self.ready.items() if not event.is_set()]
 
     def died(self) -> tuple[str, int] | None:
-        """A node that exited on its own: (label, exit code)."""
+        """A node that exited on its own, and was not yet noted :attr:`gone`: (label, exit
+        code)."""
         for label, process in self.processes.items():
             code = process.poll()
-            if code is not None:
+            if code is not None and label not in self.gone:
                 return label, code
         return None
 
@@ -409,10 +415,12 @@ def supervise(stack: Stack, interrupted: threading.Event, duration: float | None
               before_deferred: list[threading.Event] = ()) -> int:
     """Run until Ctrl-C, a node's exit (status 1), or the end: ``duration`` wall seconds after
     the stack is up or, given ``held`` (a lockstep run), once the sim holds at its sim
-    duration and what is in flight has had :data:`DRAIN_S` to arrive. Say what the stack
-    waits for when it is slow to come up, and warn when a recording ends before the sim was up
-    (the bag then holds no sim topics). ``deferred``: a (label, (command, ready pattern))
-    started once every event of ``before_deferred`` is set."""
+    duration and what is in flight has had :data:`DRAIN_S` to arrive. An optional node's exit
+    (:data:`OPTIONAL_NODES`) is said and the rest goes on; a recorder that failed makes the
+    status 1 at the end. Say what the stack waits for when it is slow to come up, and warn
+    when a recording ends before the sim was up (the bag then holds no sim topics).
+    ``deferred``: a (label, (command, ready pattern)) started once every event of
+    ``before_deferred`` (the recorder's) is set."""
     started = time.monotonic()
     up_at: float | None = None
     slow_said = False
@@ -420,8 +428,14 @@ def supervise(stack: Stack, interrupted: threading.Event, duration: float | None
         dead = stack.died()
         if dead is not None:
             label, code = dead
-            stack.say("ctr_launch", f"{label} exited with status {code}: stopping the stack")
-            return 1
+            if label not in OPTIONAL_NODES:
+                stack.say("ctr_launch", f"{label} exited with status {code}: stopping the stack")
+                return 1
+            stack.gone[label] = code
+            stack.say("ctr_launch", f"{label} exited with status {code}: the stack goes on "
+                      "without it" + (RECORDER_GONE_HINT if label == "record" and code else ""))
+            if label == "record":
+                recording, before_deferred = False, ()  # nothing more to wait for
         now = time.monotonic()
         if deferred is not None and all(event.is_set() for event in before_deferred):
             label, (command, ready) = deferred
@@ -443,14 +457,14 @@ def supervise(stack: Stack, interrupted: threading.Event, duration: float | None
         if held is not None:
             if held.is_set():
                 interrupted.wait(DRAIN_S)
-                return 0
+                break
         elif duration is not None and up_at is not None and now - up_at >= duration:
-            return 0
+            break
         interrupted.wait(0.1)
     if recording and "sim" in stack.waiting_for():
         stack.say("ctr_launch", "warning: stopped before the sim was up: the bag holds no sim "
                   "topics")
-    return 0
+    return 1 if stack.gone.get("record") else 0
 
 
 if __name__ == "__main__":
