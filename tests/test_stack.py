@@ -8,6 +8,7 @@ import json
 import re
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from rosutil import NodeProcess, TopicProbe, executable, goal_message
 
 import ctr_core
 from ctr_core.joints import joints_from_named
+from ctr_core.simulation import SensorNoise
 from ctr_interfaces.msg import ControllerStatus
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -83,22 +85,36 @@ def test_shipped_policies_reach_a_goal_within_1_mm() -> None:
     _reach(["policy:=ego_decay"], _reachable_goal(13), timeout=60)
 
 
+# The demo's sim noise: encoder noise off, so every published joint sample can be checked
+# against eqs. 3-4 exactly; the tip tracking noise (0.8 mm) on, from the sim's seed 0.
+DEMO_NOISE = {"rotation": 0.0, "extension": 0.0, "tracking": SensorNoise.paper().tracking}
+DEMO_SEED = 0
+
+
 def _demo(out) -> tuple[list[str], dict]:
-    """One lockstep ``make demo`` run (the default policy), 15 s of sim time: its output lines
-    and summary. Encoder noise off, so every published joint sample can be checked against
-    eqs. 3-4 exactly; the tip tracking noise (0.8 mm) stays on."""
+    """One lockstep ``make demo`` run (the default policy), 15 s of sim time, with
+    :data:`DEMO_NOISE`: its output lines and summary."""
     with NodeProcess([sys.executable, "-m", "ctr_bringup.demo", "--out", str(out),
-                      "--duration", "15", "--settle", "5",
-                      "sim.extension_noise_std:=0.0", "sim.rotation_noise_std:=0.0"]) as demo:
+                      "--duration", "15", "--settle", "5", f"sim.seed:={DEMO_SEED}",
+                      *[f"sim.{kind}_noise_std:={std!r}" for kind, std in DEMO_NOISE.items()]
+                      ]) as demo:
         assert demo.process.wait(timeout=180) == 0, demo.output
         demo.stop()
     return demo.lines, json.loads((out / "summary.json").read_text())
 
 
-def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(tmp_path) -> None:
-    out = tmp_path / "demo"
-    lines, summary = _demo(out)
-    again, summary_again = _demo(tmp_path / "again")
+@pytest.fixture(scope="module")
+def demo_runs(tmp_path_factory) -> list[tuple[list[str], dict, Path]]:
+    """Two lockstep demo runs: (output lines, summary, output folder) each."""
+    runs = []
+    for name in ("demo", "again"):
+        out = tmp_path_factory.mktemp("stack") / name
+        runs.append((*_demo(out), out))
+    return runs
+
+
+def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(demo_runs) -> None:
+    (lines, summary, out), (again, summary_again, _) = demo_runs
     match = re.fullmatch(r"mean tracking error: (\d+\.\d+) mm", lines[-1])
     assert match, "\n".join(lines)
     assert float(match.group(1)) == pytest.approx(summary["mean_tracking_error_mm"], abs=0.01)
@@ -141,3 +157,35 @@ def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(tmp_path) ->
     # as the sim offers it, may miss a few.
     assert counts["/ctr/joint_states"] >= 0.95 * counts["/ctr/joint_delta"]
     assert counts["/ctr/desired_path"] == 1
+
+
+def test_the_ros_loop_in_lockstep_is_the_loop_evaluated_offline(demo_runs) -> None:
+    """The demo's per-goal errors, from its bag, equal those of
+    :func:`ctr_core.evaluation.follow_path` (what ``ctr-follow-path`` runs) for the same policy,
+    goals, start (full extension), sensor noise and noise seed, each goal held 20 steps (the
+    trajectory node's 0.2 s at 100 Hz): the deployed loop is the evaluated one, bit for bit."""
+    import gymnasium as gym
+
+    from ctr_bringup.demo import read_stream
+    from ctr_core.evaluation import follow_path
+    from ctr_core.runtime import DEFAULT_POLICY, PolicyRuntime
+    from ctr_core.trajectories import segment_tracking_errors
+
+    _, summary, out = demo_runs[0]
+    streams = read_stream(out / "bag")
+    goal_times, goals, _ = streams["/ctr/goal"]
+    tip_times, tips, _ = streams["/ctr/tip_pose_true"]
+    online, desired, _ = segment_tracking_errors(goal_times, goals, tip_times, tips)
+    assert len(online) >= 70
+    np.testing.assert_array_equal(desired, goals[:len(online)])  # every goal from the first
+
+    robot = ctr_core.load_robot()
+    runtime = PolicyRuntime.load(DEFAULT_POLICY, robot_digest=robot.description.digest())
+    env = gym.make(ctr_core.ENV_ID, noise=DEMO_NOISE, robot=robot, **runtime.env_kwargs())
+    offline = follow_path(env, runtime.act, desired, steps_per_goal=20, approach_steps=20,
+                          seed=DEMO_SEED)
+    offline_errors = np.linalg.norm(offline["achieved"] - offline["desired"], axis=1)
+    np.testing.assert_array_equal(online, offline_errors)
+    # And so the demo's figure is follow_path's over the goals the demo counts.
+    counted = offline_errors[-summary["goals_counted"]:]
+    assert summary["mean_tracking_error_mm"] == pytest.approx(counted.mean() * 1e3, abs=1e-12)

@@ -93,3 +93,20 @@ def test_default_paths_are_reachable() -> None:
                                 np.clip(z0, lower, upper), bounds=(lower, upper),
                                 diff_step=1e-6, xtol=1e-12, ftol=1e-12)
             assert np.linalg.norm(fit.fun) < 1e-4, f"{point} not reached ({fit.fun})"
+
+
+def test_segment_errors_take_the_state_at_the_next_goal_and_skip_unfinished_goals() -> None:
+    """Lockstep timing: goal i in force from its stamp; the state stamped with the next goal's
+    time is the one its last command led to. A goal sent again with the same stamp supersedes
+    the first; a goal still running when the recording ends is not counted."""
+    from ctr_core.trajectories import segment_tracking_errors
+
+    goal_times = np.array([0.0, 0.0, 1.0, 2.0, 3.0])
+    goals = np.array([[9.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0], [4.0, 0, 0]])
+    tip_times = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+    tips = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.9, 0, 0], [1.5, 0, 0], [2.2, 0, 0],
+                     [2.6, 0, 0]])
+    errors, desired, achieved = segment_tracking_errors(goal_times, goals, tip_times, tips)
+    np.testing.assert_array_equal(desired, goals[1:3])  # goal 3 (until 3.0) unfinished
+    np.testing.assert_array_equal(achieved, tips[[2, 4]])
+    np.testing.assert_allclose(errors, [0.1, 0.2])

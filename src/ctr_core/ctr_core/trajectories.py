@@ -145,15 +145,19 @@ def segment_tracking_errors(goal_times: np.ndarray, goals: np.ndarray, tip_times
                             tips: np.ndarray, start_time: float = -np.inf
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tracking errors of a recorded goal stream, as :func:`follow_path` defines them: for each
-    goal, the true tip at the end of its period (the last tip sample before the next goal).
+    goal, the true tip at the end of its period (the last tip sample stamped at or before the
+    next goal's time: in lockstep, the state that the goal's last command led to, which is
+    stamped with the next goal's time).
 
-    :param goal_times: times the goals were issued (s), increasing
+    :param goal_times: times the goals were issued (s), not decreasing (of goals with the same
+        time the last is the one in force)
     :param goals: (N, 3) goals (m)
     :param tip_times: times of the tip samples (s), increasing
     :param tips: (M, 3) true tip positions (m)
     :param start_time: goals issued before this are not counted (the approach)
-    :return: (errors (m), desired (K, 3), achieved (K, 3)) of the counted goals; the last goal,
-        whose period has no end, is not counted
+    :return: (errors (m), desired (K, 3), achieved (K, 3)) of the counted goals; a goal whose
+        period had not ended by the last tip sample (the last goal, and those the run stopped
+        within) is not counted
     """
     goal_times = np.asarray(goal_times, dtype=float)
     tip_times = np.asarray(tip_times, dtype=float)
@@ -164,9 +168,10 @@ def segment_tracking_errors(goal_times: np.ndarray, goals: np.ndarray, tip_times
     desired, achieved = [], []
     for index in range(len(goals) - 1):
         begin, end = goal_times[index], goal_times[index + 1]
-        if begin < start_time:
-            continue
-        last = np.searchsorted(tip_times, end, side="left") - 1
+        if begin < start_time or end == begin or len(tip_times) == 0 or tip_times[-1] < end:
+            continue  # the approach; superseded by a goal of the same time (sent again); or
+            # not over when the recording ended
+        last = np.searchsorted(tip_times, end, side="right") - 1
         if last < 0 or tip_times[last] < begin:
             continue  # no tip sample while this goal was active
         desired.append(goals[index])

@@ -79,7 +79,9 @@ from ctr_interfaces.action import Reach
 from ctr_interfaces.msg import ControllerStatus, JointDelta
 from ctr_ros_util import run_node
 
-RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# A second of messages at 100 Hz: a reliable writer drops, for a reader that lags, what falls
+# out of its history, and a recorder on a busy machine lags by bursts (lockstep runs faster).
+RELIABLE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 NAN_POINT = (math.nan, math.nan, math.nan)
 # Goals received ahead of their time that are kept (a trajectory sends some tens ahead).
 MAX_PENDING_GOALS = 1000

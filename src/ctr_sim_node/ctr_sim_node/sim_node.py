@@ -50,7 +50,8 @@ from ctr_ros_util import run_node
 
 PAPER_NOISE = SensorNoise.paper()
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-TRUE_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# A second at 100 Hz, so that a recorder lagging by a burst loses none (policy node: the same).
+TRUE_STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 SHAPE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
