@@ -83,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--end", type=point, default=trajectories.DEFAULT_LINE_END)
     parser.add_argument("--n-points", type=int, default=trajectories.DEFAULT_POINTS)
     parser.add_argument("--steps-per-goal", type=int, default=20)
+    parser.add_argument("--approach-steps", type=int, default=150,
+                        help="steps on the first point before tracking starts (20: the first "
+                             "goal held as long as the others, as the lockstep ROS stack does)")
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
     parser.add_argument("--seed", type=int, default=0)
     add_goal_distance_limit_option(parser)
@@ -90,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plot", type=Path, help="PNG (default: outputs/follow_<path>.png)")
     args = parser.parse_args(argv)
+    if args.approach_steps < 1 or args.steps_per_goal < 1:
+        parser.error("--approach-steps and --steps-per-goal must be >= 1")
     try:
         points = trajectories.make_path(args.path, center=args.center, radius=args.radius,
                                         normal=args.normal, start=args.start, end=args.end,
@@ -106,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     def act(observation):
         return args.action_scale * runtime.act(observation)
 
-    result = follow_path(env, act, points, args.steps_per_goal, seed=args.seed)
+    result = follow_path(env, act, points, args.steps_per_goal, seed=args.seed,
+                         approach_steps=args.approach_steps)
     # Files first: a reader that closes the pipe early (`| head`) must not cost the results.
     plot_path = args.plot or Path("outputs") / f"follow_{args.path}.png"
     plot(result, plot_path, f"{args.path} ({args.noise} noise)")
