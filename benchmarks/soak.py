@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/soak.py [--minutes 10] [--controller jacobian|policy]
                                         [--policy DIR] [--sample-s 30] [--flood-s 30]
+                                        [--bag DIR]
 
 ``ctr_launch`` starts the stack (sim, trajectory on the default circle, policy node; the sim
 with the paper's noise), on this run's ``ROS_DOMAIN_ID`` with DDS on localhost. A probe node
@@ -18,10 +19,17 @@ change are not judged). A status with another goal is *late*; one 1 s or more af
 is *stale* (the controller stuck on an old goal). Any stale status, or late ones above 1 % of
 those checked (scheduling lag on a loaded machine), fail the check.
 
+The stack records a bag (``ctr_launch record:=true``, to ``--bag`` or a temporary folder):
+every node prints, when it stops, how many messages it published per topic, and the recorder
+what it received per topic with the publication sequence numbers it saw. For each topic with
+one publisher, the bag must hold every message published from the recorder's first one on:
+none lost, and (published before the recording) + (in the bag) = published.
+
 At the end it prints a table: per topic the target and the min / mean window rate, per node
 the RSS growth from the first sample after the warm-up (60 s, or half the run if shorter) to
-the last, and the latest-goal counts. Exit status 1 if a window rate fell below half its
-target, a node's memory grew by 10 % or more, a latest-goal check failed, or a node died.
+the last, the latest-goal counts, and per recorded topic published vs bag counts. Exit status
+1 if a window rate fell below half its target, a node's memory grew by 10 % or more, a
+latest-goal check failed, a message is missing from the bag, or a node died.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import argparse
 import math
 import re
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -148,8 +157,35 @@ def flood(seconds: float) -> int:
     return 0
 
 
+def check_bag(bag: Path, output: str, failures: list[str]) -> None:
+    """The bag against the publishers' and the recorder's counts; print the table."""
+    from rosbags.rosbag2 import Reader
+
+    from ctr_bringup.record import bag_problems, published_counts, recorded_counts
+
+    published = published_counts(output)
+    recorded = recorded_counts(output)
+    if not recorded:
+        failures.append("bag: the recorder printed no counts (did it stop cleanly?)")
+        return
+    with Reader(bag) as reader:
+        in_bag: dict[str, int] = {}
+        for connection in reader.connections:
+            in_bag[connection.topic] = in_bag.get(connection.topic, 0) + connection.msgcount
+    print()
+    print(f"{'topic':<20} {'published':>10} {'before rec':>10} {'in bag':>10} {'lost':>6}")
+    for topic, (count, before, lost, _) in sorted(recorded.items()):
+        print(f"{topic:<20} {published.get(topic, '-'):>10} "
+              f"{'-' if before is None else before:>10} {in_bag.get(topic, 0):>10} "
+              f"{'-' if lost is None else lost:>6}")
+        if in_bag.get(topic, 0) != count:
+            failures.append(f"bag: {topic} holds {in_bag.get(topic, 0)} messages, the "
+                            f"recorder counted {count}")
+    failures += [f"bag: {problem}" for problem in bag_problems(output)]
+
+
 def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
-         flood_s: float) -> int:
+         flood_s: float, bag: Path) -> int:
     from geometry_msgs.msg import PointStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rclpy.time import Time
@@ -174,7 +210,8 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
     print(f"soak: {minutes:g} min, controller {controller}, domain {domain}, samples every "
           f"{sample_s:g} s, 1 kHz goal flood {flood_s:g} s from {flood_start:g} s", flush=True)
 
-    with NodeProcess([executable("ctr_launch"), "--domain-id", domain, *overrides],
+    with NodeProcess([executable("ctr_launch"), "--domain-id", domain, "record:=true",
+                      "--bag", str(bag), *overrides],
                      name="ctr_launch") as stack, TopicProbe("soak_probe") as probe:
         node = probe.node
 
@@ -347,6 +384,7 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
     if counters.late > MAX_LATE_FRACTION * counters.checked:
         failures.append(f"latest goal: {counters.late} late statuses of {counters.checked} "
                         f"(> {100 * MAX_LATE_FRACTION:g} %)")
+    check_bag(bag, stack.output, failures)
     print()
     if failures:
         print("soak FAILED:\n  " + "\n  ".join(failures))
@@ -370,6 +408,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--flood-s", type=float, default=30.0,
                         help="seconds of 1 kHz goals from the middle of the run (at most a "
                              "fifth of it); 0 disables")
+    parser.add_argument("--bag", type=Path, default=None,
+                        help="bag folder to record to, kept (default: a temporary one, "
+                             "removed at the end)")
     parser.add_argument("--flood-child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.flood_child:
@@ -382,7 +423,14 @@ def main(argv: list[str] | None = None) -> int:
             policy = str(resolve_policy(args.policy))
         except PolicyLoadError as error:
             parser.error(f"--controller policy: {error}")
-    return soak(args.minutes, args.controller, policy, args.sample_s, args.flood_s)
+    if args.bag is not None:
+        if args.bag.exists():
+            parser.error(f"--bag {args.bag} exists")
+        return soak(args.minutes, args.controller, policy, args.sample_s, args.flood_s,
+                    args.bag)
+    with tempfile.TemporaryDirectory(prefix="soak_") as folder:
+        return soak(args.minutes, args.controller, policy, args.sample_s, args.flood_s,
+                    Path(folder) / "bag")
 
 
 if __name__ == "__main__":

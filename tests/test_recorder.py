@@ -128,7 +128,8 @@ def check_counts(counts: dict[str, int]) -> None:
 
 def printed_counts(output: str) -> tuple[dict[str, int], int]:
     counts = {topic: int(count)
-              for topic, count in re.findall(r"^(/\S+): (\d+) messages$", output, re.M)}
+              for topic, count in re.findall(r"^(/\S+): (\d+) messages(?: \(.*\))?$", output,
+                                             re.M)}
     total = re.search(r"^total: (\d+) messages in ", output, re.M)
     assert total, output
     return counts, int(total.group(1))
@@ -184,6 +185,11 @@ def test_signal_closes_a_complete_bag(tmp_path: Path, storage: str, stop_signal:
     counts, total = printed_counts(recorder.output)
     check_counts(counts)
     assert total == sum(counts.values())
+    # The reliable topics by their publication numbers: none published before the
+    # recording (the publisher waited for it), none lost.
+    for topic in RELIABLE_COUNTS:
+        assert re.search(rf"^{re.escape(topic)}: \d+ messages \(0 published before the "
+                         r"recording, 0 lost\)$", recorder.output, re.M), recorder.output
     assert (bag / "metadata.yaml").is_file()
     with Reader(bag) as reader:
         assert reader.message_count == total
@@ -406,7 +412,7 @@ def test_subscription_qos_matches_publishers() -> None:
               DurabilityPolicy.VOLATILE)]
     for profiles, reliability, durability in cases:
         qos = subscription_qos(endpoints(*profiles))
-        assert (qos.reliability, qos.durability, qos.depth) == (reliability, durability, 100)
+        assert (qos.reliability, qos.durability, qos.depth) == (reliability, durability, 1000)
 
 
 def test_unresolvable_type_is_skipped(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -427,3 +433,38 @@ def test_unresolvable_type_is_skipped(tmp_path: Path, monkeypatch: pytest.Monkey
     finally:
         writer.close()
         rclpy.try_shutdown(context=context)
+
+
+def test_publication_numbers_tell_what_came_before_the_recording_and_what_was_lost() -> None:
+    from ctr_bringup.record import PublicationSequence
+
+    sequence = PublicationSequence()
+    for number in (4, 5, 7, 8, 1, 2):  # 3 before the recording, 6 lost, then a restart
+        sequence.note(number)
+    assert (sequence.received, sequence.before, sequence.lost, sequence.restarts,
+            sequence.last) == (6, 3, 1, 1, 2)
+    assert sequence.describe() == " (3 published before the recording, 1 lost, 1 publisher " \
+        "restarts)"
+    sequence.mixed = True
+    assert sequence.describe() == " (several publishers: publications not checked)"
+    unnumbered = PublicationSequence()
+    unnumbered.note(None)
+    assert unnumbered.describe() == " (no publication numbers: not checked)"
+
+
+def test_bag_problems_set_published_counts_against_the_recorders() -> None:
+    from ctr_bringup.record import bag_problems
+
+    output = "\n".join([
+        "[sim] ctr_sim_node: published: /ctr/joint_states 100, /ctr/tip_pose_true 100",
+        "[policy] ctr_policy_node: published: /ctr/status 50",
+        "[record] /ctr/joint_states: 90 messages (5 published before the recording, 5 lost, "
+        "best effort)",
+        "[record] /ctr/tip_pose_true: 95 messages (5 published before the recording, 0 lost)",
+        "[record] /ctr/status: 48 messages (0 published before the recording, 0 lost)",
+        "[record] /ctr/goal: 7 messages (several publishers: publications not checked)",
+    ])
+    assert bag_problems(output) == [
+        "/ctr/joint_states: 5 messages lost after the recording began",
+        "/ctr/status: 50 published, but 0 before the recording + 48 recorded + 0 lost = 48"]
+    assert bag_problems(output, best_effort=False) == bag_problems(output)[1:]

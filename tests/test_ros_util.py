@@ -13,7 +13,7 @@ from rclpy.node import Node
 from std_msgs.msg import Empty
 
 from ctr_core.parameters import ParameterError
-from ctr_ros_util import run_node
+from ctr_ros_util import create_counted_publisher, run_node
 from ctr_ros_util.node_main import drop_half_built_rclpy_futures
 
 
@@ -81,6 +81,25 @@ def test_a_bad_parameter_exits_with_status_2_and_destroys_the_half_built_node(ca
     # Destroyed before shutdown, not left to the collector (which could hang the exit).
     (node,) = _BadParameter.built
     assert list(node.publishers) == [] and not rclpy.ok()
+
+
+class _PublishThreeThenStop(Node):
+    def __init__(self) -> None:
+        super().__init__("publish_three")
+        self.publisher = create_counted_publisher(self, Empty, "ros_util_counted", 1)
+        self.silent = create_counted_publisher(self, Empty, "ros_util_silent", 1)
+        self.create_timer(0.01, self.callback)
+
+    def callback(self) -> None:
+        for _ in range(3):
+            self.publisher.publish(Empty())
+        rclpy.shutdown()
+
+
+def test_a_node_says_how_many_messages_it_published_when_it_ends(capsys) -> None:
+    run_node(_PublishThreeThenStop, "test_node", args=[])
+    assert capsys.readouterr().out == \
+        "test_node: published: /ros_util_counted 3, /ros_util_silent 0\n"
 
 
 def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:

@@ -118,6 +118,10 @@ def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(demo_runs) -
     match = re.fullmatch(r"mean tracking error: (\d+\.\d+) mm", lines[-1])
     assert match, "\n".join(lines)
     assert float(match.group(1)) == pytest.approx(summary["mean_tracking_error_mm"], abs=0.01)
+    # Both bags hold every message published from the recording's start (else the figures,
+    # read from the bags, could differ by the recorder's losses alone).
+    assert summary["bag_complete"] and summary_again["bag_complete"], "\n".join(
+        line for line in lines + again if "incomplete" in line)
     # Deterministic: the same figures, to the last digit, however loaded the machine.
     assert again[-1] == lines[-1]
     for key in ("mean_tracking_error_mm", "max_tracking_error_mm", "goals_counted", "commands"):
@@ -177,7 +181,9 @@ def test_the_ros_loop_in_lockstep_is_the_loop_evaluated_offline(demo_runs) -> No
     tip_times, tips, _ = streams["/ctr/tip_pose_true"]
     online, desired, _ = segment_tracking_errors(goal_times, goals, tip_times, tips)
     assert len(online) >= 70
-    np.testing.assert_array_equal(desired, goals[:len(online)])  # every goal from the first
+    # Every goal from the first (of goals sent again with the same stamp, the last).
+    last_of_its_time = np.r_[goal_times[1:] != goal_times[:-1], True]
+    np.testing.assert_array_equal(desired, goals[last_of_its_time][:len(online)])
 
     robot = ctr_core.load_robot()
     runtime = PolicyRuntime.load(DEFAULT_POLICY, robot_digest=robot.description.digest())

@@ -44,9 +44,10 @@ def test_recorder_killed_while_the_stack_runs(tmp_path: Path) -> None:
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
         steps = probe.wait_for_messages("/ctr/status", timeout=30,
                                         condition=lambda m: m.steps > 0)[0].steps
-        # Past a flush of the recorder with the loop running, then kill it.
+        # Several flushes of the recorder with the loop running (4 s of statuses at 100 Hz),
+        # then kill it.
         since = len(probe.messages["/ctr/status"])
-        probe.wait_for_messages("/ctr/status", since + int(100 * 2 * FLUSH_S), timeout=30)
+        probe.wait_for_messages("/ctr/status", since + int(100 * 4 * FLUSH_S), timeout=30)
         recorder = _pid_of(str(bag))
         os.kill(recorder, signal.SIGKILL)
         stack.wait_for(r"\[ctr_launch\] record exited with status -9: the stack goes on "

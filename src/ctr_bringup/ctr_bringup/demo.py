@@ -12,7 +12,8 @@ from full extension) are not counted. The last line printed is
 ``mean tracking error: X mm``; the bag, a desired-vs-achieved plot and ``summary.json`` are
 left in the output folder, whose path is printed. In lockstep the run is deterministic (two
 runs print the same figure) and the summary also gives the real-time factor and the missed
-ticks.
+ticks. A bag that misses messages the nodes published (:func:`ctr_bringup.record.bag_problems`)
+is warned about, and the summary's ``bag_complete`` is then false.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ctr_bringup import launcher
+from ctr_bringup.record import bag_problems
 from ctr_core.trajectories import segment_tracking_errors
 
 
@@ -137,12 +139,18 @@ def main(argv: list[str] | None = None) -> int:
     bag = out / "bag"
     domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
     lockstep = [] if arguments.realtime else ["lockstep:=true"]
+    transcript: list[str] = []
     status = launcher.main(["--bag", str(bag), "--duration", str(arguments.duration),
                             "--domain-id", domain, "record:=true", *lockstep,
-                            *arguments.arguments])
+                            *arguments.arguments], transcript)
     if status != 0:
         print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
         return 1
+    # The figures are read from the bag's reliable topics: say so if they miss messages the
+    # nodes published (best-effort sensor topics may lose some by their QoS).
+    missed = bag_problems("\n".join(transcript), best_effort=False)
+    for problem in missed:
+        print(f"ctr_demo: warning: the bag is incomplete: {problem}", file=sys.stderr)
     streams = read_stream(bag)
     goal_times, goals, _ = streams["/ctr/goal"]
     tip_times, tips, _ = streams["/ctr/tip_pose_true"]
@@ -165,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         "command_rate_hz": float((len(command_times) - 1) / duration) if duration > 0 else 0.0,
         "bag": str(bag),
         "mode": "real time" if arguments.realtime else "lockstep",
+        "bag_complete": not missed,
     }
     if not arguments.realtime:
         summary["real_time_factor"], summary["missed_ticks"] = lockstep_figures(streams)

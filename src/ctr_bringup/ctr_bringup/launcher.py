@@ -224,8 +224,10 @@ class Stack:
     """The running processes, their forwarded output, which of them said they are ready, and
     an orderly stop."""
 
-    def __init__(self, environment: dict[str, str]) -> None:
+    def __init__(self, environment: dict[str, str], transcript: list[str] | None = None
+                 ) -> None:
         self.environment = environment
+        self.transcript = transcript  # every line said, if given
         self.processes: dict[str, subprocess.Popen] = {}
         self.watches: dict[str, list[tuple[re.Pattern, threading.Event]]] = {}
         self.ready: dict[str, threading.Event] = {}
@@ -237,6 +239,8 @@ class Stack:
     def say(self, label: str, line: str) -> None:
         with self._print_lock:
             print(f"[{label}] {line}", flush=True)
+            if self.transcript is not None:
+                self.transcript.append(f"[{label}] {line}")
 
     def start(self, label: str, command: list[str], ready: str = "") -> None:
         """Start a process; ``ready``: the regex of the line by which it says it is ready."""
@@ -352,7 +356,8 @@ def commands_for(arguments: dict[str, str], overrides: dict[str, list[str]],
     return commands
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, transcript: list[str] | None = None) -> int:
+    """``ctr_launch``; ``transcript``: a list to which every output line is also appended."""
     options = build_parser().parse_intermixed_args(argv)
     try:
         arguments, overrides = parse_arguments(options.arguments)
@@ -377,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     if options.domain_id is not None:
         environment["ROS_DOMAIN_ID"] = str(options.domain_id)
 
-    stack = Stack(environment)
+    stack = Stack(environment, transcript)
     interrupted = threading.Event()
 
     def request_stop(signum, frame) -> None:

@@ -14,7 +14,7 @@ that appear later (the ROS graph is polled every 0.5 s). The bag is written with
 the node clock. A topic is subscribed once it has a publisher, with a QoS compatible with
 its publishers: best effort if any publisher is best effort, transient local if all are
 (so a latched message such as the desired path, published before the recorder started, is
-recorded too), otherwise reliable and volatile; depth 100. The publishers' offered QoS is
+recorded too), otherwise reliable and volatile; depth 1000. The publishers' offered QoS is
 stored in the bag. Each subscription prints a line ``recording TOPIC [TYPE]``. Types that
 rosbags does not know are read from the ``.msg`` (or ``.idl``) files that their package
 installs (``share/<package>/msg/``); a topic whose type cannot be resolved is skipped with
@@ -22,9 +22,16 @@ one warning.
 
 Stopping, and what survives a kill
 ----------------------------------
-SIGINT (Ctrl-C) and SIGTERM stop the recording cleanly: the bag is closed (MCAP summary and
+SIGINT (Ctrl-C) and SIGTERM stop the recording cleanly: messages still arriving are taken
+until none has come for 0.1 s (at most 2 s), the bag is closed (MCAP summary and
 ``metadata.yaml`` written), the message count of each topic and the total are printed and
-the exit code is 0. Every message received is in the bag.
+the exit code is 0. Every message received is in the bag. Each topic's count line also says,
+from the publication sequence numbers of its messages (the middleware's count of each
+publisher's messages), how many were published before the recording and how many were lost
+after it began (``TOPIC: N messages (B published before the recording, L lost)``); of a topic
+that had several publishers it cannot say. Set beside the count a node prints when it stops
+(``published: TOPIC N, ...``, the nodes of this repository), that checks a bag for
+completeness.
 
 After a hard kill (SIGKILL, the OOM killer, a crash of the interpreter) the bag has no
 ``metadata.yaml`` and an MCAP file has no summary and no footer, so rosbags cannot open it
@@ -50,11 +57,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import signal
 import sys
 import threading
-from collections.abc import Iterable, Iterator
+import time
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
 from pathlib import Path
@@ -84,11 +94,14 @@ from ctr_bringup.bag_recovery import BagRecoveryError, reindex
 PROGRAM = "ctr_record"
 DEFAULT_PREFIX = "/ctr/"
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-QUEUE_DEPTH = 100
+QUEUE_DEPTH = 1000  # 10 s of a 100 Hz topic: a busy recorder falls behind by bursts
 DISCOVERY_PERIOD_S = 0.5
 DEFAULT_FLUSH_INTERVAL_S = 1.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 STOP_CHECK_PERIOD_S = 0.1
+# After a stop: take what is still arriving, until nothing has for DRAIN_IDLE_S (at most DRAIN_S).
+DRAIN_S = 2.0
+DRAIN_IDLE_S = 0.1
 
 
 class RecorderError(Exception):
@@ -203,7 +216,7 @@ def subscription_qos(publishers: Iterable[TopicEndpointInfo]) -> QoSProfile:
 
     :param publishers: the topic's publishers, from ``get_publishers_info_by_topic``
     :return: best effort if any publisher is best effort, otherwise reliable; transient local
-        if every publisher is transient local, otherwise volatile; keep last 100
+        if every publisher is transient local, otherwise volatile; keep last 1000
     """
     offered = [info.qos_profile for info in publishers]
     best_effort = any(qos.reliability == ReliabilityPolicy.BEST_EFFORT for qos in offered)
@@ -275,6 +288,7 @@ class BagRecorder(Node):
         self.requested = {name if name.startswith("/") else f"/{name}" for name in topics}
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.counts: dict[str, int] = {}
+        self.sequences: dict[str, PublicationSequence] = {}
         self.recorded: dict[str, Subscription] = {}
         self.skipped: set[str] = set()
         self.discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self.discovery_callback)
@@ -296,7 +310,11 @@ class BagRecorder(Node):
             part.startswith("_") for part in topic.split("/"))
 
     def discovery_callback(self) -> None:
-        """Subscribe to every wanted topic of the ROS graph not recorded yet."""
+        """Subscribe to every wanted topic of the ROS graph not recorded yet; note recorded
+        topics that have more than one publisher (their numbers mix)."""
+        for topic, sequence in self.sequences.items():
+            if not sequence.mixed and self.count_publishers(topic) > 1:
+                sequence.mixed = True
         for topic, types in self.get_topic_names_and_types():
             if topic not in self.recorded and topic not in self.skipped and self.wanted(topic):
                 self.try_record(topic, types)
@@ -353,19 +371,26 @@ class BagRecorder(Node):
             topic, msgtype, typestore=self.typestore,
             offered_qos_profiles=[rosbags_qos(info.qos_profile) for info in publishers])
         self.counts[topic] = 0
+        qos = subscription_qos(publishers)
+        self.sequences[topic] = PublicationSequence(
+            mixed=len(publishers) > 1,
+            best_effort=qos.reliability == ReliabilityPolicy.BEST_EFFORT)
         self.recorded[topic] = self.create_subscription(
             msg_class, topic, partial(self.message_callback, connection),
-            subscription_qos(publishers), raw=True)
+            qos, raw=True)
         print(f"recording {topic} [{msgtype}]", flush=True)
 
-    def message_callback(self, connection: Connection, data: bytes) -> None:
-        """Write one serialized message with its receive time.
+    def message_callback(self, connection: Connection, data: bytes, info: dict) -> None:
+        """Write one serialized message with its receive time; note its publication number.
 
         :param connection: the bag connection of the topic
         :param data: the message, serialized CDR
+        :param info: rclpy's message info (``publication_sequence_number``: None where the
+            middleware gives none)
         """
         self.writer.write(connection, self.get_clock().now().nanoseconds, data)
         self.counts[connection.topic] += 1
+        self.sequences[connection.topic].note(info.get("publication_sequence_number"))
 
     def flush_callback(self) -> None:
         """Flush the bag so that a killed recorder leaves the data on disk."""
@@ -379,15 +404,111 @@ class BagRecorder(Node):
         return sorted(self.requested - self.recorded.keys() - self.skipped)
 
 
-def print_summary(counts: dict[str, int], bag: Path) -> None:
-    """Print ``TOPIC: N messages`` per topic and the total.
+@dataclass
+class PublicationSequence:
+    """What the recorder saw of one topic's publication sequence numbers (the middleware's
+    count of a publisher's messages, from 1), so that the bag can be checked against what
+    was published: with one publisher, ``before`` messages went out before the first one the
+    recorder received (before its subscription matched), ``lost`` were skipped after it, and
+    ``last`` is the number of the last received. A number not above the last starts over (a
+    restarted publisher: ``restarts``). A topic that has had more than one publisher is
+    ``mixed``: the numbers of several publishers cannot be told apart."""
+
+    received: int = 0
+    before: int = 0
+    lost: int = 0
+    last: int | None = None
+    restarts: int = 0
+    mixed: bool = False
+    numbered: bool = True  # False once a message came without a number
+    best_effort: bool = False  # subscribed best effort: losses are the QoS's, not a fault
+
+    def note(self, number: int | None) -> None:
+        self.received += 1
+        if number is None:
+            self.numbered = False
+        elif self.last is None or number <= self.last:
+            self.restarts += self.last is not None
+            self.before += number - 1
+        else:
+            self.lost += number - self.last - 1
+        if number is not None:
+            self.last = number
+
+    def describe(self) -> str:
+        """``" (N published before the recording, M lost)"``, or why it cannot say."""
+        if self.received == 0:
+            return ""
+        if self.mixed:
+            return " (several publishers: publications not checked)"
+        if not self.numbered:
+            return " (no publication numbers: not checked)"
+        return (f" ({self.before} published before the recording, {self.lost} lost"
+                + (f", {self.restarts} publisher restarts" if self.restarts else "")
+                + (", best effort" if self.best_effort else "") + ")")
+
+
+def print_summary(counts: dict[str, int], bag: Path,
+                  sequences: dict[str, PublicationSequence] | None = None) -> None:
+    """Print ``TOPIC: N messages`` per topic (with what :class:`PublicationSequence` says of
+    it, when given) and the total.
 
     :param counts: messages per topic
     :param bag: the bag's path
+    :param sequences: the recorder's publication numbers per topic
     """
     for topic, count in sorted(counts.items()):
-        print(f"{topic}: {count} messages")
+        sequence = (sequences or {}).get(topic)
+        print(f"{topic}: {count} messages" + (sequence.describe() if sequence else ""))
     print(f"total: {sum(counts.values())} messages in {bag}", flush=True)
+
+
+# --- checking a bag against its publishers ---------------------------------------------------
+
+def published_counts(output: str) -> dict[str, int]:
+    """Messages per topic that nodes said they published as they stopped (``EXECUTABLE:
+    published: TOPIC N, ...`` lines, also behind ``ctr_launch``'s ``[label]``), summed."""
+    counts: dict[str, int] = {}
+    for line in re.findall(r"^(?:\[\w+\] )?\w+: published: (.*)$", output, re.M):
+        for topic, count in re.findall(r"(/\S+) (\d+)", line):
+            counts[topic] = counts.get(topic, 0) + int(count)
+    return counts
+
+
+def recorded_counts(output: str) -> dict[str, tuple[int, int | None, int | None, bool]]:
+    """Per topic, what the recorder printed as it stopped: (messages, published before the
+    recording, lost, best effort); the middle two None where it could not tell (several
+    publishers)."""
+    counts = {}
+    for topic, count, rest in re.findall(
+            r"^(?:\[record\] )?(/\S+): (\d+) messages(.*)$", output, re.M):
+        numbers = re.search(r"\((\d+) published before the recording, (\d+) lost", rest)
+        counts[topic] = (int(count), *(map(int, numbers.groups()) if numbers else (None, None)),
+                         "best effort" in rest)
+    return counts
+
+
+def bag_problems(output: str, best_effort: bool = True) -> list[str]:
+    """What the output of a recorded run (its nodes' and recorder's lines) says was missed:
+    per topic with one publisher, messages lost after the recording began, or a published
+    count other than (before the recording) + (recorded). Empty: every message published
+    from the recorder's first one on is in the bag.
+
+    :param best_effort: also judge the topics recorded best effort (sensor data), which may
+        lose messages by their QoS
+    """
+    published = published_counts(output)
+    problems = []
+    for topic, (count, before, lost, lossy) in sorted(recorded_counts(output).items()):
+        if before is None or (lossy and not best_effort):
+            continue  # several publishers: their numbers cannot be told apart
+        if lost:
+            problems.append(f"{topic}: {lost} messages lost after the recording began")
+        sent = published.get(topic)
+        if sent is not None and before + count + lost != sent:
+            problems.append(f"{topic}: {sent} published, but {before} before the recording "
+                            f"+ {count} recorded + {lost} lost = {before + count + lost}")
+    return problems
 
 
 # --- command line ---------------------------------------------------------------------------
@@ -495,17 +616,28 @@ def stop_requested_by_signals(
             signal.signal(number, signal.SIG_DFL if handler is None else handler)
 
 
-def spin_until(node: Node, stop: threading.Event) -> None:
-    """Execute the node's callbacks until ``stop`` is set (checked every 0.1 s at least).
+def spin_until(node: Node, stop: threading.Event,
+               progress: Callable[[], int] | None = None) -> None:
+    """Execute the node's callbacks until ``stop`` is set (checked every 0.1 s at least);
+    then, given ``progress``, go on while it grows: what was already sent when the stop came
+    (a recorder stopped after the nodes it records) is taken too, for at most
+    :data:`DRAIN_S`.
 
     :param node: the node to spin
     :param stop: the event that ends spinning
+    :param progress: a count of the work done (the messages recorded)
     """
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         while not stop.is_set() and node.context.ok():
             executor.spin_once(timeout_sec=STOP_CHECK_PERIOD_S)
+        deadline = time.monotonic() + DRAIN_S
+        while progress is not None and node.context.ok() and time.monotonic() < deadline:
+            before = progress()
+            executor.spin_once(timeout_sec=DRAIN_IDLE_S)
+            if progress() == before:
+                break  # nothing arrived for DRAIN_IDLE_S
     finally:
         executor.shutdown()
 
@@ -529,9 +661,10 @@ def run_recording(options: argparse.Namespace, args: list[str] | None) -> int:
         recorder = None
         try:
             recorder = BagRecorder(writer, options.topics, options.flush_interval)
-            spin_until(recorder, stop)
+            spin_until(recorder, stop, lambda: sum(recorder.counts.values()))
         finally:
             counts = dict(recorder.counts) if recorder is not None else {}
+            sequences = dict(recorder.sequences) if recorder is not None else {}
             missing = recorder.missing_topics() if recorder is not None else []
             if recorder is not None:
                 recorder.destroy_node()
@@ -539,7 +672,7 @@ def run_recording(options: argparse.Namespace, args: list[str] | None) -> int:
             rclpy.try_shutdown()
     for topic in missing:
         print(f"{topic}: not recorded (no publisher seen)")
-    print_summary(counts, output)
+    print_summary(counts, output, sequences)
     return 0
 
 

@@ -50,6 +50,7 @@ direction, as in ``training/evaluate.py``.
 
 from __future__ import annotations
 
+from functools import partial
 import math
 import time
 from dataclasses import dataclass
@@ -77,11 +78,12 @@ from ctr_core.runtime import DEFAULT_POLICY, PolicyLoadError, PolicyRuntime, shi
 from ctr_core.simulation import StepLimits
 from ctr_interfaces.action import Reach
 from ctr_interfaces.msg import ControllerStatus, JointDelta
-from ctr_ros_util import run_node
+from ctr_ros_util import create_counted_publisher, run_node
 
-# A second of messages at 100 Hz: a reliable writer drops, for a reader that lags, what falls
-# out of its history, and a recorder on a busy machine lags by bursts (lockstep runs faster).
-RELIABLE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Ten seconds of messages at 100 Hz: a reliable writer drops, for a reader that lags, what
+# falls out of its history, and a recorder on a busy machine lags by bursts of a second or
+# more (a lockstep run goes faster than real time).
+RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 NAN_POINT = (math.nan, math.nan, math.nan)
 # Goals received ahead of their time that are kept (a trajectory sends some tens ahead).
 MAX_PENDING_GOALS = 1000
@@ -198,9 +200,9 @@ class PolicyNode(Node):
         self.period = 1.0 / rate
         self.reach: ActiveReach | None = None
 
-        self.delta_publisher = self.create_publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
-        self.status_publisher = self.create_publisher(ControllerStatus, "/ctr/status",
-                                                      RELIABLE_QOS)
+        publisher = partial(create_counted_publisher, self)  # counted: see run_node
+        self.delta_publisher = publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
+        self.status_publisher = publisher(ControllerStatus, "/ctr/status", RELIABLE_QOS)
         self.joint_subscription = self.create_subscription(
             JointState, "/ctr/joint_states", self.joint_state_callback, qos_profile_sensor_data)
         self.tip_subscription = self.create_subscription(

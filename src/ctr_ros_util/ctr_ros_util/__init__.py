@@ -1,5 +1,6 @@
 """What the CTR node packages share (ROS side; ``ctr_core`` stays ROS-free)."""
 
 from ctr_ros_util.node_main import run_node
+from ctr_ros_util.publishing import CountedPublisher, create_counted_publisher
 
-__all__ = ["run_node"]
+__all__ = ["CountedPublisher", "create_counted_publisher", "run_node"]

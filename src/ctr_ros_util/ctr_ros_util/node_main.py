@@ -15,6 +15,7 @@ from rclpy.node import Node
 
 from ctr_core.interrupts import interrupted
 from ctr_core.parameters import ParameterError
+from ctr_ros_util.publishing import published_line
 
 
 def drop_half_built_rclpy_futures(previous: Callable) -> Callable:
@@ -83,6 +84,9 @@ def run_node(node_class: type[Node], executable: str,
     status 2, as a command-line tool's usage error. An error once the context is shut down
     (Ctrl-C or SIGTERM racing a timer callback that publishes), or after a Ctrl-C (one that
     interrupted rclpy taking a message), is part of the shutdown; anything else propagates.
+    A node that started and has counted publishers
+    (:func:`ctr_ros_util.create_counted_publisher`) prints ``EXECUTABLE: published: TOPIC N,
+    ...`` on stdout as it ends.
 
     :param node_class: the node's class (its constructor reads and checks its parameters)
     :param executable: the name the error line starts with
@@ -96,8 +100,10 @@ def run_node(node_class: type[Node], executable: str,
         # too: left to the garbage collector after shutdown, its DDS entities can hang the
         # process's exit (rclpy destroys a node's entities eagerly for the same reason).
         node = node_class.__new__(node_class)
+        started = False
         try:
             node.__init__()
+            started = True
             rclpy.spin(node)
         except (ParameterError, ParameterException) as error:
             print(f"{executable}: error: {error}", file=sys.stderr)
@@ -112,5 +118,8 @@ def run_node(node_class: type[Node], executable: str,
             if rclpy.ok() and not interrupted(error) and not interrupt.is_set():
                 raise
         finally:
+            line = published_line(node) if started else None
+            if line is not None:  # how many messages went out, to check a bag against
+                print(f"{executable}: {line}", flush=True)
             destroy_even_half_built(node)
             rclpy.try_shutdown()

@@ -20,6 +20,7 @@ give the same messages, as fast as the CPUs allow.
 
 from __future__ import annotations
 
+from functools import partial
 import math
 import time
 
@@ -46,12 +47,13 @@ from ctr_core.parameters import ParameterError, boolean, integer, real, vector
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 from ctr_interfaces.msg import JointDelta
 from ctr_interfaces.srv import Reset
-from ctr_ros_util import run_node
+from ctr_ros_util import create_counted_publisher, run_node
 
 PAPER_NOISE = SensorNoise.paper()
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# A second at 100 Hz, so that a recorder lagging by a burst loses none (policy node: the same).
-TRUE_STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Ten seconds at 100 Hz, so that a recorder lagging by a burst loses none (as the policy
+# node's topics).
+TRUE_STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 SHAPE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -140,16 +142,15 @@ class SimNode(Node):
         self.commands = 0
         self.snaps = 0
 
-        self.joint_state_publisher = self.create_publisher(
-            JointState, "/ctr/joint_states", qos_profile_sensor_data)
-        self.tip_publisher = self.create_publisher(
-            PoseStamped, "/ctr/tip_pose", qos_profile_sensor_data)
-        self.true_tip_publisher = self.create_publisher(
-            PoseStamped, "/ctr/tip_pose_true", TRUE_STATE_QOS)
-        self.backbone_publisher = self.create_publisher(Path, "/ctr/backbone", SHAPE_QOS)
-        self.marker_publisher = self.create_publisher(MarkerArray, "/ctr/markers", SHAPE_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.clock_publisher = self.create_publisher(ClockMessage, "/clock", CLOCK_QOS)
+        publisher = partial(create_counted_publisher, self)  # counted: see run_node
+        self.joint_state_publisher = publisher(JointState, "/ctr/joint_states",
+                                               qos_profile_sensor_data)
+        self.tip_publisher = publisher(PoseStamped, "/ctr/tip_pose", qos_profile_sensor_data)
+        self.true_tip_publisher = publisher(PoseStamped, "/ctr/tip_pose_true", TRUE_STATE_QOS)
+        self.backbone_publisher = publisher(Path, "/ctr/backbone", SHAPE_QOS)
+        self.marker_publisher = publisher(MarkerArray, "/ctr/markers", SHAPE_QOS)
+        self.diagnostics_publisher = publisher(DiagnosticArray, "/diagnostics", 10)
+        self.clock_publisher = publisher(ClockMessage, "/clock", CLOCK_QOS)
         self.delta_subscription = self.create_subscription(
             JointDelta, "/ctr/joint_delta", self.joint_delta_callback, COMMAND_QOS)
         self.reset_service = self.create_service(Reset, "/ctr/reset", self.reset_callback)

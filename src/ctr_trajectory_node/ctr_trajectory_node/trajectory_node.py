@@ -13,6 +13,7 @@ time on a loaded machine.
 
 from __future__ import annotations
 
+from functools import partial
 import math
 
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -25,11 +26,12 @@ from rclpy.time import Time
 
 from ctr_core import trajectories
 from ctr_core.parameters import ParameterError, boolean, choice, integer, real, vector
-from ctr_ros_util import run_node
+from ctr_ros_util import create_counted_publisher, run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_POLL_S = 0.01  # how often to look for a valid clock at start (wall s)
+GOAL_HISTORY = 1000  # goals kept for late transient-local subscribers: 200 s at 0.2 s a goal
 RESEND_S = 0.1  # how often the first goals go again while the clock stands (wall s)
 
 
@@ -80,11 +82,15 @@ class TrajectoryNode(Node):
         self.ahead = max(1, math.ceil(real("lead_s", value["lead_s"], 0.0) / period - 1e-9))
         self.sent = 0  # goals sent so far; goal i is due at start + i period
         self.start_ns: int | None = None
-        # Latched: the goal in force and the ones sent ahead, for subscribers that start late.
-        goal_qos = QoSProfile(depth=self.ahead + 1, reliability=ReliabilityPolicy.RELIABLE,
+        # Latched, the stream so far: a transient-local subscriber that starts late (a
+        # recorder that discovers the topic a second after the first goals) gets every goal,
+        # the one in force and those sent ahead last; volatile ones (the policy node) only new.
+        goal_qos = QoSProfile(depth=max(GOAL_HISTORY, self.ahead + 1),
+                              reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.goal_publisher = self.create_publisher(PointStamped, "/ctr/goal", goal_qos)
-        self.path_publisher = self.create_publisher(Path, "/ctr/desired_path", LATCHED_QOS)
+        publisher = partial(create_counted_publisher, self)  # counted: see run_node
+        self.goal_publisher = publisher(PointStamped, "/ctr/goal", goal_qos)
+        self.path_publisher = publisher(Path, "/ctr/desired_path", LATCHED_QOS)
         self.timer = None
         self.resend_timer = None
         self.first_goals: list[PointStamped | None] = []
