@@ -9,6 +9,11 @@ Publishes, on the topics chosen with ``--topics``:
   publishers has a subscriber, then prints ``published N``. Message ``i`` has the values of
   :func:`joint_delta_values` and :func:`joint_positions`.
 
+With ``--volatile-path``, once the path has a subscriber, it also publishes
+``/ctr/desired_path`` from a second, volatile publisher, once that has a subscriber (a
+transient-local subscription does not match it), then once more from the transient-local
+one, and prints ``paths published``.
+
 With ``--stream-rate`` it then keeps publishing JointState at that rate, message ``i`` of
 the stream with the values of ``joint_positions(STREAM_OFFSET + i)``, i = 1, 2, ... (so that
 a best-effort subscriber that matched late still gets some). It stays alive until SIGINT,
@@ -80,6 +85,13 @@ class SamplePublisher(Node):
             path.poses.append(pose)
         self.publishers_by_topic["desired_path"].publish(path)
 
+    def wait_for_subscriber(self, publisher) -> None:
+        deadline = time.monotonic() + MATCH_TIMEOUT_S
+        while publisher.get_subscription_count() < 1:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no subscriber within {MATCH_TIMEOUT_S} s")
+            rclpy.spin_once(self, timeout_sec=0.05)
+
     def wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + MATCH_TIMEOUT_S
         streams = [self.publishers_by_topic[name] for name in ("joint_states", "joint_delta")
@@ -115,6 +127,7 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=20)
     parser.add_argument("--rate", type=float, default=200.0, help="Hz of the counted messages")
     parser.add_argument("--stream-rate", type=float, default=0.0, help="Hz; 0: no stream")
+    parser.add_argument("--volatile-path", action="store_true")
     options = parser.parse_args()
     rclpy.init()
     node = SamplePublisher(options.topics)
@@ -122,6 +135,17 @@ def main() -> None:
         if "desired_path" in options.topics:
             node.publish_path()
             print("path published", flush=True)
+        if options.volatile_path:
+            latched = node.publishers_by_topic["desired_path"]
+            node.wait_for_subscriber(latched)
+            volatile = node.create_publisher(Path, "/ctr/desired_path", QoSProfile(
+                depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            node.wait_for_subscriber(volatile)
+            node.publishers_by_topic["desired_path"] = volatile
+            node.publish_path()
+            node.publishers_by_topic["desired_path"] = latched
+            node.publish_path()
+            print("paths published", flush=True)
         if {"joint_states", "joint_delta"} & set(options.topics):
             node.wait_for_subscribers()
             for index in range(options.count):

@@ -201,6 +201,27 @@ def test_signal_closes_a_complete_bag(tmp_path: Path, storage: str, stop_signal:
     check_offered_qos(qos)
 
 
+def test_a_publisher_the_first_subscription_cannot_match_is_recorded_too(
+        tmp_path: Path) -> None:
+    """A volatile publisher joins a transient-local topic: the recorder subscribes again (a
+    transient-local subscription does not match it) and writes each message once, also those
+    both subscriptions receive."""
+    bag = tmp_path / "bag"
+    with start_publisher("--topics", "desired_path", "--volatile-path") as publisher:
+        publisher.wait_for("^path published$")
+        with start_recorder(bag, "--flush-interval", "0.2") as recorder:
+            wait_for_recording(recorder, {"/ctr/desired_path": TYPES["/ctr/desired_path"]})
+            publisher.wait_for("^paths published$")
+            wait_for_flushed(bag, lambda counts: counts.get("/ctr/desired_path") == 3,
+                             "the three paths on disk")
+            assert recorder.stop(signal.SIGINT) == 0, recorder.output
+    assert "subscribed again (reliable, volatile)" in recorder.output
+    assert printed_counts(recorder.output) == ({"/ctr/desired_path": 3}, 3)
+    assert "(several publishers: publications not checked)" in recorder.output
+    _, messages, _ = read_bag(bag)
+    assert len(messages["/ctr/desired_path"]) == 3
+
+
 def test_topic_appearing_later_is_recorded(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     with start_recorder(bag, "--flush-interval", "0.2") as recorder:

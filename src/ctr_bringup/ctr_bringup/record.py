@@ -62,6 +62,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -94,6 +95,7 @@ from ctr_bringup.bag_recovery import BagRecoveryError, reindex
 PROGRAM = "ctr_record"
 DEFAULT_PREFIX = "/ctr/"
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+SEEN_KEYS = 10_000  # publication keys kept to drop the copies of a topic subscribed twice
 QUEUE_DEPTH = 1000  # 10 s of a 100 Hz topic: a busy recorder falls behind by bursts
 DISCOVERY_PERIOD_S = 0.5
 DEFAULT_FLUSH_INTERVAL_S = 1.0
@@ -228,6 +230,15 @@ def subscription_qos(publishers: Iterable[TopicEndpointInfo]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def covers(subscription: QoSProfile, needed: QoSProfile) -> bool:
+    """Whether a subscription of QoS ``subscription`` matches every publisher that one of QoS
+    ``needed`` (:func:`subscription_qos` of them) matches."""
+    return ((subscription.reliability == ReliabilityPolicy.BEST_EFFORT
+             or needed.reliability == ReliabilityPolicy.RELIABLE)
+            and (subscription.durability == DurabilityPolicy.VOLATILE
+                 or needed.durability == DurabilityPolicy.TRANSIENT_LOCAL))
+
+
 def _qos_time(duration: Duration) -> QosTime:
     sec, nsec = divmod(duration.nanoseconds, 10**9)
     return QosTime(sec, nsec)
@@ -290,6 +301,11 @@ class BagRecorder(Node):
         self.counts: dict[str, int] = {}
         self.sequences: dict[str, PublicationSequence] = {}
         self.recorded: dict[str, Subscription] = {}
+        # More subscriptions of a topic, for a publisher its first one cannot match (a
+        # volatile one beside transient-local ones), and the messages seen by several.
+        self.widened: dict[str, list[Subscription]] = {}
+        self.seen: dict[str, tuple[deque, set]] = {}
+        self.message_classes: dict[str, tuple[type, Connection]] = {}
         self.skipped: set[str] = set()
         self.discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self.discovery_callback)
         self.flush_timer = self.create_timer(flush_interval, self.flush_callback)
@@ -310,11 +326,15 @@ class BagRecorder(Node):
             part.startswith("_") for part in topic.split("/"))
 
     def discovery_callback(self) -> None:
-        """Subscribe to every wanted topic of the ROS graph not recorded yet; note recorded
-        topics that have more than one publisher (their numbers mix)."""
-        for topic, sequence in self.sequences.items():
-            if not sequence.mixed and self.count_publishers(topic) > 1:
+        """Subscribe to every wanted topic of the ROS graph not recorded yet; for a recorded
+        topic with a new publisher, note that the numbers mix, and subscribe again if its
+        subscriptions cannot match that publisher."""
+        for topic, sequence in list(self.sequences.items()):
+            publishers = self.get_publishers_info_by_topic(topic)
+            if len(publishers) > 1:
                 sequence.mixed = True
+            if publishers:
+                self.widen(topic, subscription_qos(publishers))
         for topic, types in self.get_topic_names_and_types():
             if topic not in self.recorded and topic not in self.skipped and self.wanted(topic):
                 self.try_record(topic, types)
@@ -375,10 +395,27 @@ class BagRecorder(Node):
         self.sequences[topic] = PublicationSequence(
             mixed=len(publishers) > 1,
             best_effort=qos.reliability == ReliabilityPolicy.BEST_EFFORT)
+        self.message_classes[topic] = (msg_class, connection)
         self.recorded[topic] = self.create_subscription(
             msg_class, topic, partial(self.message_callback, connection),
             qos, raw=True)
         print(f"recording {topic} [{msgtype}]", flush=True)
+
+    def widen(self, topic: str, needed: QoSProfile) -> None:
+        """Add a subscription with QoS ``needed`` if none of the topic's subscriptions is as
+        permissive (a reliable one does not match a best-effort publisher, a transient-local
+        one a volatile publisher). Messages from then on may come twice, once per
+        subscription: :meth:`message_callback` writes each once."""
+        current = [self.recorded[topic], *self.widened.get(topic, [])]
+        if any(covers(subscription.qos_profile, needed) for subscription in current):
+            return
+        msg_class, connection = self.message_classes[topic]
+        self.widened.setdefault(topic, []).append(self.create_subscription(
+            msg_class, topic, partial(self.message_callback, connection), needed, raw=True))
+        self.seen.setdefault(topic, (deque(), set()))
+        self.get_logger().info(
+            f"{topic}: a publisher the subscription cannot match; subscribed again "
+            f"({needed.reliability.name.lower()}, {needed.durability.name.lower()})")
 
     def message_callback(self, connection: Connection, data: bytes, info: dict) -> None:
         """Write one serialized message with its receive time; note its publication number.
@@ -388,9 +425,19 @@ class BagRecorder(Node):
         :param info: rclpy's message info (``publication_sequence_number``: None where the
             middleware gives none)
         """
+        topic = connection.topic
+        if topic in self.seen:  # several subscriptions: each message once
+            order, keys = self.seen[topic]
+            key = (info.get("publication_sequence_number"), info.get("source_timestamp"))
+            if key in keys:
+                return
+            keys.add(key)
+            order.append(key)
+            if len(order) > SEEN_KEYS:
+                keys.discard(order.popleft())
         self.writer.write(connection, self.get_clock().now().nanoseconds, data)
-        self.counts[connection.topic] += 1
-        self.sequences[connection.topic].note(info.get("publication_sequence_number"))
+        self.counts[topic] += 1
+        self.sequences[topic].note(info.get("publication_sequence_number"))
 
     def flush_callback(self) -> None:
         """Flush the bag so that a killed recorder leaves the data on disk."""
