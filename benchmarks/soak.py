@@ -129,13 +129,15 @@ def reachable_goal(seed: int = 10) -> np.ndarray:
 def flood(seconds: float) -> int:
     """``--flood-child``: goals at 1 kHz for ``seconds`` on a 5 mm circle around a reachable
     point, from a process of its own (so that the soak's probe does not compete with it for
-    the GIL and undercount), once the policy node and the soak's probe both subscribe."""
+    the GIL and undercount), once the policy node, the soak's probe and the recorder all
+    subscribe. Its history holds the whole flood, so that a reader that lags loses none."""
     from geometry_msgs.msg import PointStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    reliable = QoSProfile(depth=int(FLOOD_RATE_HZ * seconds) + 1,
+                          reliability=ReliabilityPolicy.RELIABLE)
     with TopicProbe("soak_flood") as probe:
-        publisher = probe.publisher("/ctr/goal", PointStamped, reliable, subscribers=2,
+        publisher = probe.publisher("/ctr/goal", PointStamped, reliable, subscribers=3,
                                     timeout=60)
         centre = reachable_goal()
         print("flood: start", flush=True)
@@ -157,13 +159,19 @@ def flood(seconds: float) -> int:
     return 0
 
 
-def check_bag(bag: Path, output: str, failures: list[str]) -> None:
-    """The bag against the publishers' and the recorder's counts; print the table."""
+def check_bag(bag: Path, output: str, failures: list[str],
+              also_published: dict[str, int]) -> None:
+    """The bag against the publishers' and the recorder's counts; print the table.
+    ``also_published``: messages per topic from publishers that print no count (the flood);
+    a topic with several publishers must then hold all of them (the trajectory node keeps
+    its whole goal stream for a late recorder)."""
     from rosbags.rosbag2 import Reader
 
     from ctr_bringup.record import bag_problems, published_counts, recorded_counts
 
     published = published_counts(output)
+    for topic, count in also_published.items():
+        published[topic] = published.get(topic, 0) + count
     recorded = recorded_counts(output)
     if not recorded:
         failures.append("bag: the recorder printed no counts (did it stop cleanly?)")
@@ -181,6 +189,9 @@ def check_bag(bag: Path, output: str, failures: list[str]) -> None:
         if in_bag.get(topic, 0) != count:
             failures.append(f"bag: {topic} holds {in_bag.get(topic, 0)} messages, the "
                             f"recorder counted {count}")
+        if before is None and topic in also_published and count != published.get(topic):
+            failures.append(f"bag: {topic}: {published.get(topic)} published by its "
+                            f"publishers together, {count} recorded")
     failures += [f"bag: {problem}" for problem in bag_problems(output)]
 
 
@@ -384,7 +395,7 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
     if counters.late > MAX_LATE_FRACTION * counters.checked:
         failures.append(f"latest goal: {counters.late} late statuses of {counters.checked} "
                         f"(> {100 * MAX_LATE_FRACTION:g} %)")
-    check_bag(bag, stack.output, failures)
+    check_bag(bag, stack.output, failures, {"/ctr/goal": flood_sent})
     print()
     if failures:
         print("soak FAILED:\n  " + "\n  ".join(failures))
