@@ -13,7 +13,7 @@ from ctr_core.curriculum import CurriculumKind
 from ctr_core.joints import Representation
 from ctr_core.observation import InputScaling
 
-# The authors' values (../shared/notes/prior-work.md) unless a config overrides them.
+# The authors' values (their public code and the paper) unless a config overrides them.
 DEFAULT_ALGO: dict[str, Any] = {
     "n_envs": 2,
     "learning_rate": 5.0e-4,
