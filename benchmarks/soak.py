@@ -195,180 +195,183 @@ def check_bag(bag: Path, output: str, failures: list[str],
     failures += [f"bag: {problem}" for problem in bag_problems(output)]
 
 
-def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
-         flood_s: float, bag: Path) -> int:
+def subscribe_probe(node, counters: Counters) -> None:
+    """The probe's subscriptions: topic counts, the sim's command counter, the goals (due at
+    their stamps) and the statuses, each checked against the goal in force."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rclpy.time import Time
     from sensor_msgs.msg import JointState
 
-    from diagnostic_msgs.msg import DiagnosticArray
-
     from ctr_interfaces.msg import ControllerStatus
 
-    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    duration = 60.0 * minutes
-    warm_up = min(60.0, duration / 2)
-    flood_s = min(flood_s, 0.2 * duration)
-    flood_start = duration / 2
-    domain = ros_env()["ROS_DOMAIN_ID"]
-    overrides = [f"policy.controller:={controller}"] + (
-        [f"policy.policy:={policy}"] if policy else [])
-    counters = Counters()
-    windows: list[dict] = []
-    memory: list[tuple[float, dict[str, int]]] = []
-    failures: list[str] = []
-    print(f"soak: {minutes:g} min, controller {controller}, domain {domain}, samples every "
-          f"{sample_s:g} s, 1 kHz goal flood {flood_s:g} s from {flood_start:g} s", flush=True)
-
-    with NodeProcess([executable("ctr_launch"), "--domain-id", domain, "record:=true",
-                      "--bag", str(bag), *overrides],
-                     name="ctr_launch") as stack, TopicProbe("soak_probe") as probe:
-        node = probe.node
-
-        def counter(topic: str):
-            def callback(message) -> None:
-                with counters.lock:
-                    counters.counts[topic] += 1
-            return callback
-
-        def diagnostics_callback(message: DiagnosticArray) -> None:
-            values = {item.key: item.value for item in message.status[0].values}
-            if "commands" in values:
-                with counters.lock:
-                    counters.commands = (Time.from_msg(message.header.stamp).nanoseconds,
-                                         int(values["commands"]))
-
-        def goal_callback(message: PointStamped) -> None:
-            # A goal takes effect at its stamp (the trajectory node sends each a period
-            # ahead), or when it arrives if that is later (a zero stamp: at once).
-            due = max(node.get_clock().now().nanoseconds,
-                      Time.from_msg(message.header.stamp).nanoseconds)
-            counters.set_goal((message.point.x, message.point.y, message.point.z), due)
-
-        def status_callback(message: ControllerStatus) -> None:
-            stamp = Time.from_msg(message.header.stamp).nanoseconds
+    def counter(topic: str):
+        def callback(message) -> None:
             with counters.lock:
-                counters.counts["/ctr/status"] += 1
-                counters.goal_at(stamp)
-                if counters.goal is None or not message.has_goal or \
-                        stamp < counters.goal_time_ns + GOAL_GRACE_S * 1e9:
-                    return
-                counters.checked += 1
-                got = (message.goal.x, message.goal.y, message.goal.z)
-                if got != counters.goal:
-                    lateness = (stamp - counters.goal_time_ns) * 1e-9
-                    counters.late += 1
-                    counters.max_late_s = max(counters.max_late_s, lateness)
-                    if lateness >= STALE_S:
-                        counters.stale += 1
-                        counters.first_stale = counters.first_stale or (
-                            f"status goal {got} != latest goal {counters.goal}, "
-                            f"{lateness:.2f} s after it")
+                counters.counts[topic] += 1
+        return callback
 
-        node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics_callback, 10)
-        node.create_subscription(JointState, "/ctr/joint_states",
-                                 counter("/ctr/joint_states"), qos_profile_sensor_data)
-        node.create_subscription(ControllerStatus, "/ctr/status", status_callback, reliable)
-        # Every goal: the trajectory node sends each one lead_s before it is due, so one the
-        # probe dropped during the flood could come into force after it (a deep queue: the
-        # callback only appends).
-        node.create_subscription(
-            PointStamped, "/ctr/goal", goal_callback,
-            QoSProfile(depth=GOAL_QUEUE, reliability=ReliabilityPolicy.RELIABLE))
-
-        stack.wait_for(r"\[sim\].*simulating", timeout=120)
-        stack.wait_for(r"\[trajectory\].*goals", timeout=120)
-        stack.wait_for(r"\[policy\].*waiting for a goal", timeout=120)
-        pids = node_pids(stack.process.pid)
-        missing = sorted(set(NODES) - set(pids))
-        if missing:
-            raise RuntimeError(f"ctr_launch has no process for {missing}")
-        deadline = time.monotonic() + 120
-        while True:
+    def diagnostics_callback(message: DiagnosticArray) -> None:
+        values = {item.key: item.value for item in message.status[0].values}
+        if "commands" in values:
             with counters.lock:
-                if counters.commands is not None and counters.commands[1] > 0:
-                    break
-            if time.monotonic() > deadline:
-                raise RuntimeError("the sim applied no command within 120 s of the start")
-            time.sleep(0.05)
+                counters.commands = (Time.from_msg(message.header.stamp).nanoseconds,
+                                     int(values["commands"]))
 
-        def take_sample(since: float, since_counts: dict):
-            """One window: rates since ``since``, every node's RSS now; printed."""
-            now = time.monotonic()
-            with counters.lock:
-                counts = dict(counters.counts, commands=counters.commands)
-            window = {topic: (counts[topic] - since_counts[topic]) / (now - since)
-                      for topic in TARGETS_HZ if topic != "/ctr/joint_delta"}
-            (stamp, applied), (since_stamp, since_applied) = counts["commands"], \
-                since_counts["commands"]
-            window["/ctr/joint_delta"] = (applied - since_applied) / max(
-                (stamp - since_stamp) * 1e-9, 1e-9)
-            window["t"] = now - started
-            window["flood"] = flood_on is not None and since < (flood_off or now) \
-                and now > flood_on
-            windows.append(window)
-            sample = {name: rss_kib(pid) for name, pid in pids.items()}
-            memory.append((now - started, sample))
-            print(f"  t={window['t']:6.1f} s  " + "  ".join(
-                f"{topic.rsplit('/', 1)[1]} {window[topic]:6.1f} Hz" for topic in TARGETS_HZ)
-                + "  RSS " + " ".join(f"{name.split('_')[1]} {kib / 1024:.1f}"
-                                      for name, kib in sample.items())
-                + " MiB" + ("  (flood)" if window["flood"] else ""), flush=True)
-            return now, counts
+    def goal_callback(message: PointStamped) -> None:
+        # A goal takes effect at its stamp (the trajectory node sends each a period ahead),
+        # or when it arrives if that is later (a zero stamp: at once).
+        due = max(node.get_clock().now().nanoseconds,
+                  Time.from_msg(message.header.stamp).nanoseconds)
+        counters.set_goal((message.point.x, message.point.y, message.point.z), due)
 
-        started = time.monotonic()
-        last_sample = started
+    def status_callback(message: ControllerStatus) -> None:
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
         with counters.lock:
-            last_counts = dict(counters.counts, commands=counters.commands)
-        flooder: NodeProcess | None = None
-        flood_on = flood_off = None
-        try:
-            while time.monotonic() - started < duration:
-                if stack.process.poll() is not None:
-                    failures.append(f"ctr_launch exited with {stack.process.returncode}")
-                    break
-                if flood_s > 0 and flooder is None and time.monotonic() - started >= flood_start:
-                    flooder = NodeProcess([sys.executable, __file__, "--flood-child",
-                                           "--flood-s", str(flood_s)], name="flood")
-                if flooder is not None and flood_on is None and "flood: start" in flooder.output:
-                    flood_on = time.monotonic()
-                if flooder is not None and flood_off is None and (
-                        "flood: sent" in flooder.output or flooder.process.poll() is not None):
-                    flood_off = time.monotonic()
-                if flooder is not None and flooder.process.poll() not in (None, 0):
-                    failures.append(f"the goal flood failed:\n{flooder.output}")
-                    break
-                if time.monotonic() - last_sample >= sample_s:
-                    last_sample, last_counts = take_sample(last_sample, last_counts)
-                time.sleep(0.05)
-            if time.monotonic() - last_sample > 1.0 and not failures:
-                take_sample(last_sample, last_counts)  # the end of the run
-        finally:  # also on Ctrl-C: stop the flood, then the stack in order (SIGINT)
-            if flooder is not None:
-                flooder.stop()
-                flooder.__exit__(None, None, None)
-            stack.stop()
-        flood_sent = 0
-        if flooder is not None:
-            sent = re.search(r"flood: sent (\d+) goals in ([\d.]+) s", flooder.output)
-            if sent:
-                flood_sent = int(sent.group(1))
-                print(f"flood: {flood_sent} goals at {flood_sent / float(sent.group(2)):.0f} Hz")
-        if stack.process.returncode not in (0, None):
-            failures.append(f"ctr_launch exited with status {stack.process.returncode}")
+            counters.counts["/ctr/status"] += 1
+            counters.goal_at(stamp)
+            if counters.goal is None or not message.has_goal or \
+                    stamp < counters.goal_time_ns + GOAL_GRACE_S * 1e9:
+                return
+            counters.checked += 1
+            got = (message.goal.x, message.goal.y, message.goal.z)
+            if got != counters.goal:
+                lateness = (stamp - counters.goal_time_ns) * 1e-9
+                counters.late += 1
+                counters.max_late_s = max(counters.max_late_s, lateness)
+                if lateness >= STALE_S:
+                    counters.stale += 1
+                    counters.first_stale = counters.first_stale or (
+                        f"status goal {got} != latest goal {counters.goal}, "
+                        f"{lateness:.2f} s after it")
 
-    # The table.
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics_callback, 10)
+    node.create_subscription(JointState, "/ctr/joint_states",
+                             counter("/ctr/joint_states"), qos_profile_sensor_data)
+    node.create_subscription(ControllerStatus, "/ctr/status", status_callback, reliable)
+    # Every goal: the trajectory node sends each one lead_s before it is due, so one the
+    # probe dropped during the flood could come into force after it (a deep queue: the
+    # callback only appends).
+    node.create_subscription(
+        PointStamped, "/ctr/goal", goal_callback,
+        QoSProfile(depth=GOAL_QUEUE, reliability=ReliabilityPolicy.RELIABLE))
+
+
+def wait_until_running(stack: NodeProcess, counters: Counters) -> dict[str, int]:
+    """Wait for every node and the sim's first applied command; the nodes' PIDs."""
+    stack.wait_for(r"\[sim\].*simulating", timeout=120)
+    stack.wait_for(r"\[trajectory\].*goals", timeout=120)
+    stack.wait_for(r"\[policy\].*waiting for a goal", timeout=120)
+    pids = node_pids(stack.process.pid)
+    missing = sorted(set(NODES) - set(pids))
+    if missing:
+        raise RuntimeError(f"ctr_launch has no process for {missing}")
+    deadline = time.monotonic() + 120
+    while True:
+        with counters.lock:
+            if counters.commands is not None and counters.commands[1] > 0:
+                return pids
+        if time.monotonic() > deadline:
+            raise RuntimeError("the sim applied no command within 120 s of the start")
+        time.sleep(0.05)
+
+
+@dataclass
+class Run:
+    """What the sampling loop gathered: rate windows, memory samples, flood goals sent."""
+
+    windows: list[dict] = field(default_factory=list)
+    memory: list[tuple[float, dict[str, int]]] = field(default_factory=list)
+    flood_sent: int = 0
+
+
+def sample_for(duration: float, stack: NodeProcess, counters: Counters, pids: dict[str, int],
+               sample_s: float, flood_s: float, flood_start: float,
+               failures: list[str]) -> Run:
+    """Sample the rates and memory every ``sample_s`` for ``duration`` seconds, with the goal
+    flood from ``flood_start``; then stop the flood and the stack (also on Ctrl-C)."""
+    run = Run()
+    started = time.monotonic()
+    flood_on = flood_off = None
+
+    def take_sample(since: float, since_counts: dict):
+        """One window: rates since ``since``, every node's RSS now; printed."""
+        now = time.monotonic()
+        with counters.lock:
+            counts = dict(counters.counts, commands=counters.commands)
+        window = {topic: (counts[topic] - since_counts[topic]) / (now - since)
+                  for topic in TARGETS_HZ if topic != "/ctr/joint_delta"}
+        (stamp, applied), (since_stamp, since_applied) = counts["commands"], \
+            since_counts["commands"]
+        window["/ctr/joint_delta"] = (applied - since_applied) / max(
+            (stamp - since_stamp) * 1e-9, 1e-9)
+        window["t"] = now - started
+        window["flood"] = flood_on is not None and since < (flood_off or now) and now > flood_on
+        run.windows.append(window)
+        sample = {name: rss_kib(pid) for name, pid in pids.items()}
+        run.memory.append((now - started, sample))
+        print(f"  t={window['t']:6.1f} s  " + "  ".join(
+            f"{topic.rsplit('/', 1)[1]} {window[topic]:6.1f} Hz" for topic in TARGETS_HZ)
+            + "  RSS " + " ".join(f"{name.split('_')[1]} {kib / 1024:.1f}"
+                                  for name, kib in sample.items())
+            + " MiB" + ("  (flood)" if window["flood"] else ""), flush=True)
+        return now, counts
+
+    last_sample = started
+    with counters.lock:
+        last_counts = dict(counters.counts, commands=counters.commands)
+    flooder: NodeProcess | None = None
+    try:
+        while time.monotonic() - started < duration:
+            if stack.process.poll() is not None:
+                failures.append(f"ctr_launch exited with {stack.process.returncode}")
+                break
+            if flood_s > 0 and flooder is None and time.monotonic() - started >= flood_start:
+                flooder = NodeProcess([sys.executable, __file__, "--flood-child",
+                                       "--flood-s", str(flood_s)], name="flood")
+            if flooder is not None and flood_on is None and "flood: start" in flooder.output:
+                flood_on = time.monotonic()
+            if flooder is not None and flood_off is None and (
+                    "flood: sent" in flooder.output or flooder.process.poll() is not None):
+                flood_off = time.monotonic()
+            if flooder is not None and flooder.process.poll() not in (None, 0):
+                failures.append(f"the goal flood failed:\n{flooder.output}")
+                break
+            if time.monotonic() - last_sample >= sample_s:
+                last_sample, last_counts = take_sample(last_sample, last_counts)
+            time.sleep(0.05)
+        if time.monotonic() - last_sample > 1.0 and not failures:
+            take_sample(last_sample, last_counts)  # the end of the run
+    finally:  # also on Ctrl-C: stop the flood, then the stack in order (SIGINT)
+        if flooder is not None:
+            flooder.stop()
+            flooder.__exit__(None, None, None)
+        stack.stop()
+    if flooder is not None:
+        sent = re.search(r"flood: sent (\d+) goals in ([\d.]+) s", flooder.output)
+        if sent:
+            run.flood_sent = int(sent.group(1))
+            print(f"flood: {run.flood_sent} goals at "
+                  f"{run.flood_sent / float(sent.group(2)):.0f} Hz")
+    if stack.process.returncode not in (0, None):
+        failures.append(f"ctr_launch exited with status {stack.process.returncode}")
+    return run
+
+
+def report(run: Run, counters: Counters, warm_up: float, failures: list[str]) -> None:
+    """Print the rate, memory and latest-goal tables; add what failed to ``failures``."""
     print()
     print(f"{'topic':<20} {'target Hz':>9} {'min Hz':>8} {'mean Hz':>8}")
     for topic, target in TARGETS_HZ.items():
-        rates = [window[topic] for window in windows]
+        rates = [window[topic] for window in run.windows]
         low, mean = (min(rates), float(np.mean(rates))) if rates else (math.nan, math.nan)
         print(f"{topic:<20} {target:>9.0f} {low:>8.1f} {mean:>8.1f}")
         if not rates or low < MIN_RATE_FRACTION * target:
             failures.append(f"{topic}: window rate {low:.1f} Hz < {MIN_RATE_FRACTION:g} x "
                             f"{target:g} Hz")
-    after = [(t, sample) for t, sample in memory if t >= warm_up]
+    after = [(t, sample) for t, sample in run.memory if t >= warm_up]
     print()
     print(f"{'node':<20} {'RSS first MiB':>13} {'RSS last MiB':>12} {'growth %':>9}"
           f"   (first sample at or after {warm_up:g} s)")
@@ -386,7 +389,7 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
     print(f"latest goal: {counters.checked} statuses checked, {counters.late} late (another "
           f"goal >= {GOAL_GRACE_S:g} s after a change, at most {counters.max_late_s:.2f} s), "
           f"{counters.stale} stale (>= {STALE_S:g} s); {counters.goals_seen} goal changes "
-          f"seen ({flood_sent} flood goals sent)")
+          f"seen ({run.flood_sent} flood goals sent)")
     if counters.checked == 0:
         failures.append("latest goal: no status was checked")
     if counters.stale:
@@ -395,7 +398,30 @@ def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
     if counters.late > MAX_LATE_FRACTION * counters.checked:
         failures.append(f"latest goal: {counters.late} late statuses of {counters.checked} "
                         f"(> {100 * MAX_LATE_FRACTION:g} %)")
-    check_bag(bag, stack.output, failures, {"/ctr/goal": flood_sent})
+
+
+def soak(minutes: float, controller: str, policy: str | None, sample_s: float,
+         flood_s: float, bag: Path) -> int:
+    duration = 60.0 * minutes
+    warm_up = min(60.0, duration / 2)
+    flood_s = min(flood_s, 0.2 * duration)
+    flood_start = duration / 2
+    domain = ros_env()["ROS_DOMAIN_ID"]
+    overrides = [f"policy.controller:={controller}"] + (
+        [f"policy.policy:={policy}"] if policy else [])
+    counters = Counters()
+    failures: list[str] = []
+    print(f"soak: {minutes:g} min, controller {controller}, domain {domain}, samples every "
+          f"{sample_s:g} s, 1 kHz goal flood {flood_s:g} s from {flood_start:g} s", flush=True)
+    with NodeProcess([executable("ctr_launch"), "--domain-id", domain, "record:=true",
+                      "--bag", str(bag), *overrides],
+                     name="ctr_launch") as stack, TopicProbe("soak_probe") as probe:
+        subscribe_probe(probe.node, counters)
+        pids = wait_until_running(stack, counters)
+        run = sample_for(duration, stack, counters, pids, sample_s, flood_s, flood_start,
+                         failures)
+    report(run, counters, warm_up, failures)
+    check_bag(bag, stack.output, failures, {"/ctr/goal": run.flood_sent})
     print()
     if failures:
         print("soak FAILED:\n  " + "\n  ".join(failures))

@@ -1089,3 +1089,25 @@ def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     (run / "eval.csv").write_text("step,mean_error_mm\n20000,not-a-number\n")
     assert plot_curves.main(["--runs", str(run), "--out", str(tmp_path / "bad.png")]) == 2
+
+
+def test_set_noise_std_changes_what_sb3s_gaussian_noise_draws() -> None:
+    """``set_noise_std`` writes SB3's private ``NormalActionNoise._sigma``: pin that SB3 still
+    draws with it, for a single noise and for each env's copy in a ``VectorizedActionNoise``
+    (an SB3 upgrade that renamed it would leave the exploration at its first std)."""
+    from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+    from ctr_core.learning import set_noise_std
+
+    std = np.array([0.5, 0.5, 0.5, 0.1, 0.1, 0.1])
+    single = NormalActionNoise(mean=np.zeros(6), sigma=np.ones(6))
+    set_noise_std(single, std)
+    np.random.seed(0)  # NormalActionNoise draws from numpy's global generator
+    draws = np.array([single() for _ in range(4000)])
+    np.testing.assert_allclose(draws.std(axis=0), std, rtol=0.05)
+
+    vectorised = VectorizedActionNoise(NormalActionNoise(np.zeros(6), np.ones(6)), n_envs=2)
+    set_noise_std(vectorised, std, noise_free_envs=1)
+    draws = np.array([vectorised() for _ in range(4000)])  # (draws, envs, 6)
+    np.testing.assert_allclose(draws[:, 0].std(axis=0), std, rtol=0.05)
+    np.testing.assert_array_equal(draws[:, 1], 0.0)  # the noise-free env

@@ -248,7 +248,7 @@ def _exit_on_signal(signum: int, frame) -> None:
     raise SystemExit(128 + signum)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", type=Path, help="training/configs/NAME.yaml")
@@ -261,6 +261,105 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--init-buffer", action="store_true",
                         help="with --init-from: also start from RUN's replay buffer")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def resolve_run(args: argparse.Namespace, parser: argparse.ArgumentParser
+                ) -> tuple[TrainingConfig, Path, dict[str, Any] | None]:
+    """The run the arguments ask for: its config, its folder (created, with the config, for
+    a new run) and, for ``--resume``, its checkpoint's meta; a usage error otherwise."""
+    if args.init_from is not None and args.resume is not None:
+        parser.error("--init-from starts a new run; --resume continues one: give one of them")
+    if args.init_buffer and args.init_from is None:
+        parser.error("--init-buffer needs --init-from")
+    if args.resume is not None:
+        checkpoint = args.resume / "checkpoints"
+        if not (checkpoint / CHECKPOINT_META).exists():
+            parser.error(f"no checkpoint to resume in {checkpoint}")
+        config = load_config(args.resume / "config.yaml")
+        if args.steps is not None:
+            config.total_steps = args.steps
+        return config, args.resume, json.loads((checkpoint / CHECKPOINT_META).read_text())
+    source_config = None
+    if args.init_from is not None:
+        if not (args.init_from / "checkpoints" / CHECKPOINT_META).exists():
+            parser.error(f"--init-from: no checkpoint in {args.init_from / 'checkpoints'}")
+        source_config = load_config(args.init_from / "config.yaml")
+    if args.config is None:
+        parser.error("--config is required unless --resume is given")
+    config = load_config(args.config)
+    if args.seed is not None:
+        config.seed = args.seed
+    if args.steps is not None:
+        config.total_steps = args.steps
+    if source_config is None and config.fine_tunes is not None:
+        parser.error(f"{args.config} fine-tunes runs of {config.fine_tunes}: give "
+                     "--init-from RUN")
+    if source_config is not None:
+        if config.fine_tunes != source_config.name:
+            parser.error(f"--init-from {args.init_from}: a run of {source_config.name}, "
+                         f"but {args.config} fine-tunes "
+                         f"{config.fine_tunes or 'nothing (no fine_tunes key)'}")
+        mismatches = init_source_mismatches(source_config, config, args.init_buffer)
+        if mismatches:
+            reused = "networks and buffer" if args.init_buffer else "networks"
+            parser.error(f"--init-from {args.init_from}: the config changes what the "
+                         f"source's {reused} depend on: {'; '.join(mismatches)}")
+    out = args.out or Path("training/runs") / f"{config.name}-seed{config.seed}"
+    if (out / "checkpoints").exists():
+        parser.error(f"{out} holds a run already: use --resume {out} or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    config.save(out / "config.yaml")
+    return config, out, None
+
+
+def start_model(config: TrainingConfig, env, out: Path, args: argparse.Namespace,
+                resume_meta: dict[str, Any] | None):
+    """The model to train: new (from ``--init-from``'s networks, if given), or the resumed
+    checkpoint's; with the steps and wall seconds already done."""
+    from ctr_core.learning import HerDDPG
+
+    if resume_meta is None:
+        model = build_model(config, env, out)
+        if args.init_from is not None:
+            init_source = init_from_run(model, args.init_from, args.init_buffer)
+            (out / INIT_SOURCE).write_text(json.dumps(init_source, indent=2) + "\n")
+            print(f"starting from {args.init_from} at its step {init_source['steps']}")
+        return model, 0, 0.0
+    model = HerDDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
+    model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
+    # The exploration noise of the run's config (a schedule may rescale it later).
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    model.action_noise = NormalActionNoise(np.zeros(6),
+                                           np.asarray(config.algo["action_noise_std"]))
+    done_steps, wall_before = int(resume_meta["steps"]), float(resume_meta["wall_s"])
+    print(f"resuming {out} at step {done_steps} ({wall_before:.0f} s so far)")
+    return model, done_steps, wall_before
+
+
+def write_summary(model, config: TrainingConfig, out: Path, done_steps: int,
+                  wall_s: float, session_s: float) -> None:
+    """``model.zip`` and ``summary.json`` (steps, wall time, speed; the fine-tune source)."""
+    model.save(out / "model.zip")
+    steps = int(model.num_timesteps)
+    summary = {
+        "config": config.name,
+        "seed": config.seed,
+        "steps": steps,
+        "wall_s": round(wall_s, 1),
+        "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
+        "session_steps_per_s": round((steps - done_steps) / session_s, 1),
+    }
+    init_source = read_init_source(out)
+    if init_source is not None:
+        summary["init_from"] = init_source
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
 
     import torch
@@ -268,79 +367,16 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from stable_baselines3.common.logger import configure
 
-    from ctr_core.learning import HerDDPG, training_envs
+    from ctr_core.learning import training_envs
 
-    if args.init_from is not None and args.resume is not None:
-        parser.error("--init-from starts a new run; --resume continues one: give one of them")
-    if args.init_buffer and args.init_from is None:
-        parser.error("--init-buffer needs --init-from")
-    resume_meta = None
-    source_config = None
-    if args.init_from is not None:
-        if not (args.init_from / "checkpoints" / CHECKPOINT_META).exists():
-            parser.error(f"--init-from: no checkpoint in {args.init_from / 'checkpoints'}")
-        source_config = load_config(args.init_from / "config.yaml")
-    if args.resume is not None:
-        out = args.resume
-        checkpoint = out / "checkpoints"
-        if not (checkpoint / CHECKPOINT_META).exists():
-            parser.error(f"no checkpoint to resume in {checkpoint}")
-        resume_meta = json.loads((checkpoint / CHECKPOINT_META).read_text())
-        config = load_config(out / "config.yaml")
-        if args.steps is not None:
-            config.total_steps = args.steps
-    else:
-        if args.config is None:
-            parser.error("--config is required unless --resume is given")
-        config = load_config(args.config)
-        if args.seed is not None:
-            config.seed = args.seed
-        if args.steps is not None:
-            config.total_steps = args.steps
-        if source_config is None and config.fine_tunes is not None:
-            parser.error(f"{args.config} fine-tunes runs of {config.fine_tunes}: give "
-                         "--init-from RUN")
-        if source_config is not None:
-            if config.fine_tunes != source_config.name:
-                parser.error(f"--init-from {args.init_from}: a run of {source_config.name}, "
-                             f"but {args.config} fine-tunes "
-                             f"{config.fine_tunes or 'nothing (no fine_tunes key)'}")
-            mismatches = init_source_mismatches(source_config, config, args.init_buffer)
-            if mismatches:
-                reused = "networks and buffer" if args.init_buffer else "networks"
-                parser.error(f"--init-from {args.init_from}: the config changes what the "
-                             f"source's {reused} depend on: {'; '.join(mismatches)}")
-        out = args.out or Path("training/runs") / f"{config.name}-seed{config.seed}"
-        if (out / "checkpoints").exists():
-            parser.error(f"{out} holds a run already: use --resume {out} or another --out")
-        out.mkdir(parents=True, exist_ok=True)
-        config.save(out / "config.yaml")
-
+    config, out, resume_meta = resolve_run(args, parser)
     env = training_envs(config.env_kwargs(), config.algo["n_envs"], config.seed,
                         config.max_episode_steps, subprocess=config.algo["subprocess_envs"])
-    if resume_meta is None:
-        model = build_model(config, env, out)
-        done_steps = 0
-        wall_before = 0.0
-        if args.init_from is not None:
-            try:
-                init_source = init_from_run(model, args.init_from, args.init_buffer)
-            except BaseException:
-                env.close()
-                raise
-            (out / INIT_SOURCE).write_text(json.dumps(init_source, indent=2) + "\n")
-            print(f"starting from {args.init_from} at its step {init_source['steps']}")
-    else:
-        model = HerDDPG.load(out / "checkpoints" / CHECKPOINT_MODEL, env=env, device="cpu")
-        model.load_replay_buffer(out / "checkpoints" / CHECKPOINT_BUFFER)
-        # The exploration noise of the run's config (a schedule may rescale it later).
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        model.action_noise = NormalActionNoise(np.zeros(6),
-                                               np.asarray(config.algo["action_noise_std"]))
-        done_steps = int(resume_meta["steps"])
-        wall_before = float(resume_meta["wall_s"])
-        print(f"resuming {out} at step {done_steps} ({wall_before:.0f} s so far)")
+    try:
+        model, done_steps, wall_before = start_model(config, env, out, args, resume_meta)
+    except BaseException:
+        env.close()
+        raise
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     run_meta = {"config": config.name, "seed": config.seed, "wall_s": wall_before}
     started = time.perf_counter()
@@ -363,22 +399,8 @@ def main(argv: list[str] | None = None) -> int:
         for callback in callbacks.callbacks:
             if hasattr(callback, "close"):
                 callback.close()
-    wall_s = wall_before + time.perf_counter() - started
-    model.save(out / "model.zip")
-    steps = int(model.num_timesteps)
-    summary = {
-        "config": config.name,
-        "seed": config.seed,
-        "steps": steps,
-        "wall_s": round(wall_s, 1),
-        "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
-        "session_steps_per_s": round((steps - done_steps) / (time.perf_counter() - started), 1),
-    }
-    init_source = read_init_source(out)
-    if init_source is not None:
-        summary["init_from"] = init_source
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(json.dumps(summary))
+    session_s = time.perf_counter() - started
+    write_summary(model, config, out, done_steps, wall_before + session_s, session_s)
     env.close()
     return 0
 
