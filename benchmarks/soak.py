@@ -48,7 +48,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from rosutil import NodeProcess, TopicProbe, executable, ros_env  # noqa: E402  (test helpers)
+from rosutil import (NodeProcess, TopicProbe, child_pids, executable,  # noqa: E402
+                     ros_env, rss_kib)  # (test helpers)
 
 # joint_delta: the commands the sim applied (its /diagnostics counter), so that a probe that
 # falls behind cannot undercount them; joint_states and status: what the probe received.
@@ -61,26 +62,6 @@ GOAL_QUEUE = 10_000  # the probe's goal subscription: 10 s of the 1 kHz flood
 MAX_LATE_FRACTION = 0.01
 MIN_RATE_FRACTION = 0.5
 MAX_RSS_GROWTH = 0.10
-
-
-def rss_kib(pid: int) -> int:
-    """VmRSS of a process (KiB)."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    raise RuntimeError(f"no VmRSS for pid {pid}")
-
-
-def node_pids(launcher_pid: int) -> dict[str, int]:
-    """The launcher's child processes by node executable name."""
-    pids = {}
-    for task in Path(f"/proc/{launcher_pid}/task").iterdir():
-        for child in (task / "children").read_text().split():
-            command = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-            for name in NODES:
-                if any(part.endswith(name.encode()) for part in command):
-                    pids[name] = int(child)
-    return pids
 
 
 @dataclass
@@ -130,12 +111,15 @@ def flood(seconds: float) -> int:
     """``--flood-child``: goals at 1 kHz for ``seconds`` on a 5 mm circle around a reachable
     point, from a process of its own (so that the soak's probe does not compete with it for
     the GIL and undercount), once the policy node, the soak's probe and the recorder all
-    subscribe. Its history holds the whole flood, so that a reader that lags loses none."""
+    subscribe. Latched, with the whole flood as history (as the trajectory node's goals): a
+    reader that lags loses none, and the recorder gets every goal even if its subscription
+    matched after the first (a match count can include a subscriber of a node already gone)."""
     from geometry_msgs.msg import PointStamped
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = QoSProfile(depth=int(FLOOD_RATE_HZ * seconds) + 1,
-                          reliability=ReliabilityPolicy.RELIABLE)
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     with TopicProbe("soak_flood") as probe:
         publisher = probe.publisher("/ctr/goal", PointStamped, reliable, subscribers=3,
                                     timeout=60)
@@ -264,7 +248,7 @@ def wait_until_running(stack: NodeProcess, counters: Counters) -> dict[str, int]
     stack.wait_for(r"\[sim\].*simulating", timeout=120)
     stack.wait_for(r"\[trajectory\].*goals", timeout=120)
     stack.wait_for(r"\[policy\].*waiting for a goal", timeout=120)
-    pids = node_pids(stack.process.pid)
+    pids = child_pids(stack.process.pid, NODES)
     missing = sorted(set(NODES) - set(pids))
     if missing:
         raise RuntimeError(f"ctr_launch has no process for {missing}")

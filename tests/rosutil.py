@@ -22,6 +22,27 @@ VENV_BIN = Path(sys.executable).parent
 _DOMAIN_ID = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
 
 
+def rss_kib(pid: int) -> int:
+    """Resident set size of a process (VmRSS of /proc/<pid>/status, KiB)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise RuntimeError(f"no VmRSS in /proc/{pid}/status")
+
+
+def child_pids(parent_pid: int, names: tuple[str, ...]) -> dict[str, int]:
+    """The child processes of ``parent_pid`` (a ``ctr_launch``) whose command line runs one
+    of the executables ``names``, by name."""
+    pids = {}
+    for task in Path(f"/proc/{parent_pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            command = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+            for name in names:
+                if any(part.endswith(name.encode()) for part in command):
+                    pids[name] = int(child)
+    return pids
+
+
 def ros_env(**extra: str) -> dict[str, str]:
     """Environment for a ROS process of this test run."""
     env = dict(os.environ)

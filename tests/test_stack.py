@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import re
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-from rosutil import NodeProcess, TopicProbe, executable, goal_message
+from rosutil import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.joints import joints_from_named
@@ -41,17 +40,12 @@ def _reach(controller_arguments: list[str], goal: np.ndarray, timeout: float,
         probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
         probe.subscribe("/ctr/tip_pose_true", PoseStamped, RELIABLE)
         publisher = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
-        message = goal_message(goal)
         # The policy subscribes volatile, and in lockstep says nothing before its first step:
         # give it the goal until its first status shows that it has it.
-        deadline = time.monotonic() + 60
-        while not probe.messages["/ctr/status"]:
-            assert time.monotonic() < deadline, f"no status; stack output:\n{stack.output}"
-            publisher.publish(message)
-            try:
-                probe.wait_for_messages("/ctr/status", timeout=1.0)
-            except TimeoutError:
-                pass
+        try:
+            probe.give_goal(publisher, goal, timeout=60)
+        except TimeoutError as error:
+            raise AssertionError(f"{error}; stack output:\n{stack.output}") from None
         try:
             done = probe.wait_for_messages(
                 "/ctr/status", timeout=timeout,

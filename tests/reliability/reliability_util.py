@@ -93,14 +93,6 @@ def counters(message) -> dict[str, int]:
     return {item.key: int(item.value) for item in message.status[0].values}
 
 
-def rss_kib(pid: int) -> int:
-    """Resident set size of a process (VmRSS of /proc/<pid>/status, KiB)."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    raise RuntimeError(f"no VmRSS in /proc/{pid}/status")
-
-
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()

@@ -14,9 +14,8 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.time import Time
-from reliability_util import (RELIABLE, counters, cpu_seconds, reachable_goal, rss_kib,
-                              running_loop)
-from rosutil import goal_message
+from reliability_util import RELIABLE, counters, cpu_seconds, reachable_goal, running_loop
+from rosutil import goal_message, rss_kib
 
 from ctr_interfaces.msg import ControllerStatus
 
@@ -73,10 +72,11 @@ def test_goal_flood_keeps_the_loop_memory_and_latest_goal(controller: str) -> No
 
     # The loop went on: the sim applied commands all through the flood (its /diagnostics,
     # once a second: within every 2 s of them the count grew).
-    during = [counters(message)["commands"] for message, at in zip(
+    flood_diagnostics = [message for message, at in zip(
         messages["/diagnostics"], times["/diagnostics"]) if started <= at <= ended]
-    seconds = [Time.from_msg(message.header.stamp).nanoseconds * 1e-9 for message, at in zip(
-        messages["/diagnostics"], times["/diagnostics"]) if started <= at <= ended]
+    during = [counters(message)["commands"] for message in flood_diagnostics]
+    seconds = [Time.from_msg(message.header.stamp).nanoseconds * 1e-9
+               for message in flood_diagnostics]
     growth = (rss[-1] - rss[2]) / rss[2]  # after the first 2,000 goals
     report = (f"goals {goal_rate:.0f} Hz ({GOALS} sent), commands "
               f"{(during[-1] - during[0]) / max(seconds[-1] - seconds[0], 1e-9):.1f} Hz, "

@@ -12,27 +12,11 @@ from pathlib import Path
 
 from reliability_util import RELIABLE
 from rosbags.rosbag2 import Reader
-from rosutil import NodeProcess, TopicProbe, executable, ros_env
+from rosutil import NodeProcess, TopicProbe, child_pids, executable, ros_env
 
 from ctr_interfaces.msg import ControllerStatus
 
 FLUSH_S = 1.0  # ctr_record's default flush interval
-
-
-def _pid_of(command_part: str) -> int:
-    """The PID of the one process whose command line holds ``command_part`` (the recorder
-    ctr_launch started for this test's unique bag path)."""
-    found = []
-    for proc in Path("/proc").iterdir():
-        if proc.name.isdigit():
-            try:
-                command = (proc / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue  # exited meanwhile
-            if command_part.encode() in command and b"-o" in command:
-                found.append(int(proc.name))
-    assert len(found) == 1, found
-    return found[0]
 
 
 def test_recorder_killed_while_the_stack_runs(tmp_path: Path) -> None:
@@ -48,8 +32,7 @@ def test_recorder_killed_while_the_stack_runs(tmp_path: Path) -> None:
         # then kill it.
         since = len(probe.messages["/ctr/status"])
         probe.wait_for_messages("/ctr/status", since + int(100 * 4 * FLUSH_S), timeout=30)
-        recorder = _pid_of(str(bag))
-        os.kill(recorder, signal.SIGKILL)
+        os.kill(child_pids(stack.process.pid, ("ctr_record",))["ctr_record"], signal.SIGKILL)
         stack.wait_for(r"\[ctr_launch\] record exited with status -9: the stack goes on "
                        r"without it; .*ctr_record --reindex BAG", timeout=10)
 

@@ -548,7 +548,7 @@ def bag_problems(output: str, best_effort: bool = True) -> list[str]:
     problems = []
     for topic, (count, before, lost, lossy) in sorted(recorded_counts(output).items()):
         if before is None or (lossy and not best_effort):
-            continue  # several publishers: their numbers cannot be told apart
+            continue  # several publishers (numbers mixed), or best effort and not judged
         if lost:
             problems.append(f"{topic}: {lost} messages lost after the recording began")
         sent = published.get(topic)
