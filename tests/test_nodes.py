@@ -13,6 +13,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
+from rosgraph_msgs.msg import Clock
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.time import Time
@@ -188,6 +189,89 @@ def test_trajectory_goals_lie_on_the_path(path: str) -> None:
         steps = np.diff(indices) % 8
         assert np.all(steps <= 1) and np.any(steps == 1)
         node.stop()
+
+
+def _clock(seconds: float) -> Clock:
+    message = Clock()
+    message.clock = Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
+    return message
+
+
+def test_trajectory_goals_stay_a_lead_ahead_of_a_clock_that_jumps() -> None:
+    # On sim time, a clock that jumps ten periods at once (a sim running ahead of a node the
+    # machine held up): every goal due within the lead goes out, not one a timer call.
+    with NodeProcess([executable("ctr_trajectory_node"), "--ros-args", "-p", "use_sim_time:=true",
+                      "-p", "period_s:=0.2", "-p", "lead_s:=1.0"]) as node, \
+            TopicProbe() as probe:
+        probe.subscribe("/ctr/goal", PointStamped, RELIABLE)
+        clock = probe.publisher("/clock", Clock, qos_profile_sensor_data)
+
+        def stamps_after(seconds: float, count: int) -> list[int]:
+            """Publish the clock at ``seconds`` until ``count`` goals have come."""
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                clock.publish(_clock(seconds))
+                try:
+                    messages = probe.wait_for_messages("/ctr/goal", count, timeout=0.1)
+                    return [Time.from_msg(m.header.stamp).nanoseconds for m in messages]
+                except TimeoutError:
+                    pass
+            raise AssertionError(f"{len(probe.messages['/ctr/goal'])} of {count} goals at "
+                                 f"t = {seconds} s; output:\n{node.output}")
+
+        # Started at 0.5 s: goals due at 0.5 s to 1.5 s (the lead) go out at once.
+        assert stamps_after(0.5, 6) == [500_000_000 + i * 200_000_000 for i in range(6)]
+        # At 2.5 s the goals due up to 3.5 s are out, in order, each once.
+        assert stamps_after(2.5, 16) == [500_000_000 + i * 200_000_000 for i in range(16)]
+        node.stop()
+
+
+def test_a_stamped_goal_sent_again_late_is_taken_once() -> None:
+    # A stream that sends its goals again (the trajectory node, while a lockstep clock stands
+    # at its start) may have the copies arrive after later goals: they must not take over.
+    robot = ctr_core.load_robot()
+    with NodeProcess([executable("ctr_policy_node"), "--ros-args", "-p",
+                      "controller:=jacobian"]) as policy, TopicProbe() as probe:
+        policy.wait_for("waiting for a goal", timeout=60.0)
+        probe.subscribe("/ctr/status", ControllerStatus, RELIABLE)
+        joints = probe.publisher("/ctr/joint_states", JointState, qos_profile_sensor_data)
+        tip = probe.publisher("/ctr/tip_pose", PoseStamped, qos_profile_sensor_data)
+        goals = probe.publisher("/ctr/goal", PointStamped, RELIABLE)
+        measured = Time(seconds=100).to_msg()
+        joint_state = JointState(name=list(JOINT_NAMES),
+                                 position=[float(v) for v in robot.home_joints])
+        joint_state.header.stamp = measured
+        pose = PoseStamped()
+        pose.header.stamp, pose.header.frame_id = measured, "ctr_base"
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = 0.0, 0.0, 0.2
+        first, second, last = (np.array([0.05, 0.0, 0.2]), np.array([0.06, 0.0, 0.2]),
+                               np.array([0.07, 0.0, 0.2]))
+
+        def stamped(point: np.ndarray, seconds: int) -> PointStamped:
+            message = goal_message(point)
+            message.header.stamp = Time(seconds=seconds).to_msg()
+            return message
+
+        def shows(point: np.ndarray):
+            return lambda m: m.has_goal and (m.goal.x, m.goal.y, m.goal.z) == tuple(point)
+
+        deadline = time.monotonic() + 30.0
+        while not any(m.has_measurement for m in probe.messages["/ctr/status"]):
+            assert time.monotonic() < deadline, policy.output
+            joints.publish(joint_state)
+            tip.publish(pose)
+            time.sleep(0.05)
+        goals.publish(stamped(first, 50))  # both due: measured at 100 s
+        goals.publish(stamped(second, 60))
+        probe.wait_for_messages("/ctr/status", condition=shows(second))
+        since = len(probe.messages["/ctr/status"])
+        goals.publish(stamped(first, 50))  # the copy
+        probe.wait_for_messages("/ctr/status", since + 30)
+        goals.publish(goal_message(last))  # after the copy, on the same reliable publisher
+        probe.wait_for_messages("/ctr/status", condition=shows(last))
+        statuses = probe.messages["/ctr/status"][since:]
+        assert not any(shows(first)(m) for m in statuses), "the copy took over"
+        assert policy.stop() == 0, policy.output
 
 
 def test_status_before_any_measurement_and_clicked_point_goals() -> None:

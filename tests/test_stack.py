@@ -116,12 +116,16 @@ def test_demo_runs_are_identical_in_lockstep_and_the_bag_reads_back(demo_runs) -
     # read from the bags, could differ by the recorder's losses alone).
     assert summary["bag_complete"] and summary_again["bag_complete"], "\n".join(
         line for line in lines + again if "incomplete" in line)
+    # Every tick answered, and every goal in time (what determinism rests on).
+    for run, run_summary in ((lines, summary), (again, summary_again)):
+        assert run_summary["missed_ticks"] == 0 and not run_summary["late_goals"], "\n".join(
+            line for line in run if "lockstep" in line or "late" in line)
     # Deterministic: the same figures, to the last digit, however loaded the machine.
     assert again[-1] == lines[-1]
     for key in ("mean_tracking_error_mm", "max_tracking_error_mm", "goals_counted", "commands"):
         assert summary_again[key] == summary[key], key
-    # Every tick answered, one command a tick (100 Hz of sim time); about 10 s counted.
-    assert summary["missed_ticks"] == 0 and summary["mode"] == "lockstep"
+    # One command a tick (100 Hz of sim time); about 10 s counted.
+    assert summary["mode"] == "lockstep"
     assert summary["command_rate_hz"] == pytest.approx(100.0, rel=1e-3)
     assert summary["goals_counted"] >= 45
     assert any(re.fullmatch(r"lockstep: real-time factor \d+\.\d+, 0 missed ticks", line)

@@ -13,7 +13,8 @@ from full extension) are not counted. The last line printed is
 left in the output folder, whose path is printed. In lockstep the run is deterministic (two
 runs print the same figure) and the summary also gives the real-time factor and the missed
 ticks. A bag that misses messages the nodes published (:func:`ctr_bringup.record.bag_problems`)
-is warned about, and the summary's ``bag_complete`` is then false.
+is warned about, and the summary's ``bag_complete`` is then false; so is, in lockstep, a goal
+that reached the controller after its time (``late_goals``: the run then depends on the load).
 """
 
 from __future__ import annotations
@@ -29,8 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from ctr_bringup import launcher
-from ctr_bringup.record import bag_problems
+from ctr_bringup.record import bag_problems, recorded_counts
 from ctr_core.trajectories import segment_tracking_errors
+
+# What the policy node says of a goal that came after the state of its time was answered.
+LATE_GOAL = "taken late"
 
 
 def read_stream(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -149,8 +153,21 @@ def main(argv: list[str] | None = None) -> int:
     # The figures are read from the bag's reliable topics: say so if they miss messages the
     # nodes published (best-effort sensor topics may lose some by their QoS).
     missed = bag_problems("\n".join(transcript), best_effort=False)
+    if not arguments.realtime:
+        # In lockstep the recording starts before the goals: a command published before it
+        # would move the start of the figures.
+        before = recorded_counts("\n".join(transcript)).get("/ctr/joint_delta", (0, 0))[1]
+        if before:
+            missed.append(f"/ctr/joint_delta: {before} commands published before the "
+                          "recording")
     for problem in missed:
         print(f"ctr_demo: warning: the bag is incomplete: {problem}", file=sys.stderr)
+    # In lockstep a goal that reaches the controller after its time makes the run depend on
+    # the machine's load: say so.
+    late_goals = any(LATE_GOAL in line for line in transcript)
+    if late_goals and not arguments.realtime:
+        print("ctr_demo: warning: goals reached the controller after their time (the "
+              "trajectory node was held up): another run may differ", file=sys.stderr)
     streams = read_stream(bag)
     goal_times, goals, _ = streams["/ctr/goal"]
     tip_times, tips, _ = streams["/ctr/tip_pose_true"]
@@ -174,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         "bag": str(bag),
         "mode": "real time" if arguments.realtime else "lockstep",
         "bag_complete": not missed,
+        "late_goals": late_goals,
     }
     if not arguments.realtime:
         summary["real_time_factor"], summary["missed_ticks"] = lockstep_figures(streams)

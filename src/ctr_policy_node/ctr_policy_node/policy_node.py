@@ -32,7 +32,8 @@ keeping the goal in force.
 
 A goal on a topic takes effect at its stamp: at once when it is zero or not later than the
 latest measurement, else with the first measurement stamped at or after it (the trajectory
-node sends each goal one period ahead, stamped with the time it is due). Each command is
+node sends each goal ahead, stamped with the time it is due). A goal received again, with the
+same nonzero stamp and point, is taken once. Each command is
 stamped with the stamp of the state it answers. With ``lockstep:=true`` (beside a lockstep
 sim, on sim time) the node answers every state, with a zero delta while it has no goal once it
 has answered a first time, and counts a goal that arrives after its time (late).
@@ -53,6 +54,7 @@ from __future__ import annotations
 from functools import partial
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,6 +193,8 @@ class PolicyNode(Node):
         self.last_command: Time | None = None  # when it was sent (node clock)
         self.answered: Time | None = None  # the stamp of the state it answered
         self.pending_goals: list[tuple[int, np.ndarray, str]] = []  # (stamp ns, goal, topic)
+        # The latest stamped goals received, to take a goal sent again only once.
+        self.received_goals: deque[tuple[int, bytes]] = deque(maxlen=MAX_PENDING_GOALS)
         self.late_goals = 0
         self.next_step: float | None = None  # time (s) the next step is due, for the rate
         self.steps = 0
@@ -278,6 +282,7 @@ class PolicyNode(Node):
         self.joints = self.joints_stamp = self.tip = self.tip_stamp = None
         self.answered = self.last_command = self.next_step = None
         self.pending_goals = []
+        self.received_goals.clear()  # the new timeline's goals may have the same stamps
 
     def note_measurement(self, which: str) -> None:
         """Record when a measurement arrived; say so when it ends a stale spell."""
@@ -332,6 +337,13 @@ class PolicyNode(Node):
             self._reject(f"goal rejected: {problem}")
             return
         stamp = Time.from_msg(message.header.stamp).nanoseconds
+        if stamp != 0:
+            # A stream may send its goals again (the trajectory node does while a lockstep
+            # clock stands at its start), and that copy can come after the goal's time.
+            key = (stamp, goal.tobytes())
+            if key in self.received_goals:
+                return
+            self.received_goals.append(key)
         if self.lockstep and self.answered is not None and 0 < stamp < \
                 self.answered.nanoseconds:
             self.late_goals += 1

@@ -54,7 +54,9 @@ COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Ten seconds at 100 Hz, so that a recorder lagging by a burst loses none (as the policy
 # node's topics).
 TRUE_STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-SHAPE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+# Latched for RViz and late recorders; ten seconds of shapes (10 Hz), since a writer that
+# keeps only the last drops one that a lagging reader has not yet taken.
+SHAPE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Lockstep: how often the waiting state is sent again for nodes that start late (wall s).

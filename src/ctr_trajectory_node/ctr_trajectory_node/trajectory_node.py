@@ -8,7 +8,8 @@ advances every ``period_s`` (default 0.2 s: 20 steps of a 100 Hz controller, as 
 the robot. Goal i is stamped with the time it is due, T0 + i ``period_s`` (T0: the first
 valid clock time), and sent ``lead_s`` ahead (at least one period), so that the controller,
 which takes a goal at its stamp, has it in time even on a sim clock that runs faster than real
-time on a loaded machine.
+time on a loaded machine. A node held up for longer than a period (a clock that jumped, a
+loaded machine) sends every goal whose time to be sent has come, so the lead holds.
 """
 
 from __future__ import annotations
@@ -110,7 +111,7 @@ class TrajectoryNode(Node):
         self.start_timer.cancel()
         self.start_ns = now
         self.publish_path()
-        self.first_goals = [self.publish_goal() for _ in range(self.ahead + 1)]
+        self.first_goals = self.publish_due_goals(now)
         self.timer = self.create_timer(self.period_ns * 1e-9, self.timer_callback)
         self.resend_timer = self.create_timer(RESEND_S, self.resend_callback,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -162,8 +163,20 @@ class TrajectoryNode(Node):
         self.sent += 1
         return message
 
+    def publish_due_goals(self, now_ns: int) -> list[PointStamped | None]:
+        """Send every goal due within the lead of ``now_ns`` that is not sent yet. A ROS timer
+        that fell more than a period behind calls back once and skips the periods it missed:
+        counting by the clock instead keeps each goal ``lead_s`` ahead."""
+        sent = []
+        while self.start_ns + (self.sent - self.ahead) * self.period_ns <= now_ns:
+            message = self.publish_goal()
+            sent.append(message)
+            if message is None:
+                break  # the path is complete and held
+        return sent
+
     def timer_callback(self) -> None:
-        self.publish_goal()
+        self.publish_due_goals(self.get_clock().now().nanoseconds)
 
 
 def main(args: list[str] | None = None) -> None:
