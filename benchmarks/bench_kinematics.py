@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -41,14 +40,58 @@ def first_call_seconds(cache_dir: str | None) -> float:
 
 
 def random_walk(robot, rng: np.random.Generator, steps: int) -> list[np.ndarray]:
-    """Valid joints along a walk of uniform steps of <= 1 mm and <= 5 deg per joint."""
+    """Valid joints along a walk of uniform steps of at most one substep's increment per joint
+    (1 mm, 5 deg)."""
+    from ctr_core.simulation import StepLimits
+
     q = robot.sample_joints(rng)
     walk = [q]
-    limits = np.array([1e-3] * 3 + [math.radians(5)] * 3)
+    limits = StepLimits().increment_bound
     for _ in range(steps):
         q = robot.clip(q + rng.uniform(-limits, limits))
         walk.append(q)
     return walk
+
+
+def solve_rates(robot, rng: np.random.Generator, walk_steps: int, cold: int,
+                reference: int) -> dict:
+    """Warm (continuation along a random walk), cold and batched solves per second, and the
+    tip error and speed of the SciPy reference on ``reference`` of the cold configurations."""
+    from reference_model import reference_solve
+
+    walk = random_walk(robot, rng, walk_steps)
+    result = robot.forward(walk[0])
+    snaps = 0
+    start = time.perf_counter()
+    for q in walk[1:]:
+        result = robot.forward(q, warm_start=result.base_torsion)
+        snaps += result.snapped
+    warm_rate = walk_steps / (time.perf_counter() - start)
+    configurations = [robot.sample_joints(rng) for _ in range(cold)]
+    start = time.perf_counter()
+    solved = [robot.forward(q) for q in configurations]
+    cold_rate = cold / (time.perf_counter() - start)
+    start = time.perf_counter()
+    robot.forward_batch(np.array(configurations))
+    batch_rate = cold / (time.perf_counter() - start)
+    errors = []
+    start = time.perf_counter()
+    for q, fast in zip(configurations[:reference], solved):
+        exact = reference_solve(robot.description, q, fast.base_torsion)
+        errors.append(np.linalg.norm(exact.position - fast.position))
+    reference_rate = reference / (time.perf_counter() - start)
+    errors_um = np.array(errors) * 1e6
+    return {
+        "warm_solves_per_s": round(warm_rate, 1),
+        "warm_snaps": int(snaps),
+        "cold_solves_per_s": round(cold_rate, 1),
+        "cold_batch_solves_per_s": round(batch_rate, 1),
+        "reference_solves_per_s": round(reference_rate, 3),
+        "median_tip_error_um": float(np.median(errors_um)),
+        "max_tip_error_um": float(errors_um.max()),
+        "warm_speedup_vs_reference": round(warm_rate / reference_rate, 1),
+        "cold_speedup_vs_reference": round(cold_rate / reference_rate, 1),
+    }
 
 
 def main() -> int:
@@ -69,56 +112,21 @@ def main() -> int:
     cached_s = first_call_seconds(None)
 
     import ctr_core
-    from reference_model import reference_solve
 
-    robot = ctr_core.load_robot()
-    rng = np.random.default_rng(args.seed)
-    walk = random_walk(robot, rng, args.walk)
-    result = robot.forward(walk[0])
-    snaps = 0
-    start = time.perf_counter()
-    for q in walk[1:]:
-        result = robot.forward(q, warm_start=result.base_torsion)
-        snaps += result.snapped
-    warm_rate = args.walk / (time.perf_counter() - start)
-
-    configurations = [robot.sample_joints(rng) for _ in range(args.cold)]
-    start = time.perf_counter()
-    cold = [robot.forward(q) for q in configurations]
-    cold_rate = args.cold / (time.perf_counter() - start)
-    start = time.perf_counter()
-    robot.forward_batch(np.array(configurations))
-    batch_rate = args.cold / (time.perf_counter() - start)
-
-    errors = []
-    start = time.perf_counter()
-    for q, fast in zip(configurations[: args.reference], cold):
-        reference = reference_solve(robot.description, q, fast.base_torsion)
-        errors.append(np.linalg.norm(reference.position - fast.position))
-    reference_rate = args.reference / (time.perf_counter() - start)
-    errors_um = np.array(errors) * 1e6
-
-    figures = {
-        "warm_solves_per_s": round(warm_rate, 1),
-        "warm_snaps": int(snaps),
-        "cold_solves_per_s": round(cold_rate, 1),
-        "cold_batch_solves_per_s": round(batch_rate, 1),
-        "reference_solves_per_s": round(reference_rate, 3),
-        "median_tip_error_um": float(np.median(errors_um)),
-        "max_tip_error_um": float(errors_um.max()),
-        "warm_speedup_vs_reference": round(warm_rate / reference_rate, 1),
-        "cold_speedup_vs_reference": round(cold_rate / reference_rate, 1),
-        "jit_compile_s": round(compile_s, 1),
-        "cached_import_and_first_call_s": round(cached_s, 2),
-    }
-    print(f"warm (continuation) solves/s : {warm_rate:10.0f}  ({args.walk} steps <= 1 mm, "
-          f"5 deg; {snaps} snaps)")
-    print(f"cold (minimum-energy) solves/s: {cold_rate:10.0f}  (batched: {batch_rate:.0f})")
-    print(f"reference (SciPy) solves/s    : {reference_rate:10.2f}  (single branch polish)")
-    print(f"tip error vs reference        : median {np.median(errors_um):.4f} um, "
-          f"max {errors_um.max():.4f} um over {args.reference} configurations")
-    print(f"speed ratio to reference      : warm x{warm_rate / reference_rate:.0f}, "
-          f"cold x{cold_rate / reference_rate:.0f}")
+    figures = solve_rates(ctr_core.load_robot(), np.random.default_rng(args.seed), args.walk,
+                          args.cold, args.reference)
+    figures.update(jit_compile_s=round(compile_s, 1),
+                   cached_import_and_first_call_s=round(cached_s, 2))
+    print(f"warm (continuation) solves/s : {figures['warm_solves_per_s']:10.0f}  ({args.walk} "
+          f"steps <= 1 mm, 5 deg; {figures['warm_snaps']} snaps)")
+    print(f"cold (minimum-energy) solves/s: {figures['cold_solves_per_s']:10.0f}  (batched: "
+          f"{figures['cold_batch_solves_per_s']:.0f})")
+    print(f"reference (SciPy) solves/s    : {figures['reference_solves_per_s']:10.2f}  (single "
+          "branch polish)")
+    print(f"tip error vs reference        : median {figures['median_tip_error_um']:.4f} um, "
+          f"max {figures['max_tip_error_um']:.4f} um over {args.reference} configurations")
+    print(f"speed ratio to reference      : warm x{figures['warm_speedup_vs_reference']:.0f}, "
+          f"cold x{figures['cold_speedup_vs_reference']:.0f}")
     print(f"JIT compile (empty cache)     : {compile_s:.1f} s; cached import + first call "
           f"{cached_s:.2f} s")
     if args.json:

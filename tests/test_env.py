@@ -10,6 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ctr_core
+from ctr_core.goal_sampling import NearGoals, wrap
 from ctr_core.curriculum import GoalTolerance
 from ctr_core.env import CTRReachEnv, SensorNoise
 from ctr_core.joints import joint_features, joints_from_features, to_absolute, to_relative
@@ -67,17 +68,17 @@ def test_goals_are_reachable_minimum_energy_tips() -> None:
 
 
 def test_actions_are_bounded_increments_and_joints_stay_valid() -> None:
-    env = CTRReachEnv(max_extension_step=1e-3, max_rotation_step=math.radians(5))
+    env = CTRReachEnv(max_extension_step=1e-3, max_rotation_step=math.radians(5), substeps=2)
     env.reset(seed=1)
     rng = np.random.default_rng(0)
-    for _ in range(200):
+    for _ in range(100):
         before = env.joints
         env.step(rng.uniform(-3, 3, 6))
         after = env.joints
         assert env.robot.is_valid(after)
-        assert np.all(np.abs(after[:3] - before[:3]) <= 1e-3 + 1e-12)
+        assert np.all(np.abs(after[:3] - before[:3]) <= 2e-3 + 1e-12)  # two substeps
         rotation_change = np.angle(np.exp(1j * (after[3:] - before[3:])))
-        assert np.all(np.abs(rotation_change) <= math.radians(5) + 1e-9)
+        assert np.all(np.abs(rotation_change) <= math.radians(10) + 1e-9)
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan, 0, 0, 0, 0, 0]))
 
@@ -95,100 +96,47 @@ def test_reward_success_and_termination_agree() -> None:
     assert info["error"] == pytest.approx(np.linalg.norm(tight.tip - tight.goal))
 
 
-def test_without_terminate_on_success_an_episode_runs_to_its_time_limit() -> None:
-    env = gym.make(ctr_core.ENV_ID, max_episode_steps=3, curriculum="constant",
-                   final_tolerance=0.5, terminate_on_success=False)
-    env.reset(seed=0)
-    ends = []
-    for _ in range(3):
-        _, reward, terminated, truncated, info = env.step(np.zeros(6))
-        assert reward == 0.0 and info["is_success"]  # success is still rewarded ...
-        ends.append((terminated, truncated))
-    assert ends == [(False, False), (False, False), (False, True)]  # ... but ends nothing
-    for bad in ("no", 0, None):
-        with pytest.raises(ValueError, match="terminate_on_success"):
-            CTRReachEnv(terminate_on_success=bad)
-
-
-def test_success_steps_end_an_episode_after_that_many_successes_in_a_row() -> None:
-    env = CTRReachEnv(curriculum="constant", final_tolerance=0.5, success_steps=3)
-    env.reset(seed=0)
-    ends = [env.step(np.zeros(6))[2] for _ in range(3)]
-    assert ends == [False, False, True]
-    env.reset(seed=1)  # a reset starts the count again ...
-    assert not env.step(np.zeros(6))[2]
-    env.set_goal(env.tip + 0.4)  # ... and so does a new goal: a miss ...
-    _, reward, terminated, _, _ = env.step(np.zeros(6))
-    assert reward == -1.0 and not terminated
-    env.set_goal(env.tip)  # ... then three successes
-    assert [env.step(np.zeros(6))[2] for _ in range(3)] == [False, False, True]
-    for bad in (0, -2, 1.5, "3", True, None):
-        with pytest.raises(ValueError, match="success_steps"):
-            CTRReachEnv(success_steps=bad)
-
-
-def _assert_off_keeps_the_papers_goals(**off_options) -> None:
-    """With a training goal option off (its default), goals are those of the paper's env,
-    draw for draw."""
-    default, off = CTRReachEnv(), CTRReachEnv(**off_options)
-    default.reset(seed=3)
-    off.reset(seed=3)
-    for _ in range(3):
-        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
-
-
-def _assert_fraction_is_checked(name: str) -> None:
-    for bad in (-0.1, 1.5, "0.5", True, None, float("nan")):
-        with pytest.raises(ValueError, match=name):
-            CTRReachEnv(**{name: bad})
-
-
 def test_near_goals_lie_within_their_radius_of_the_tip_and_are_off_by_default() -> None:
-    near = CTRReachEnv(curriculum="constant", final_tolerance=0.002, near_goal_fraction=1.0,
-                       near_goal_radius=1.5)
+    def near_goals(**settings) -> gym.Env:
+        return NearGoals(gym.make(ctr_core.ENV_ID, curriculum="constant", final_tolerance=0.002,
+                                  substeps=1), **settings)
+
+    near = near_goals(near_goal_fraction=1.0, near_goal_radius=1.5)
     near.reset(seed=0)
+    reach = near.unwrapped
     distances = []
     for _ in range(30):
-        tip = near.tip
-        near.reset()  # the next episode starts where the robot is
-        distances.append(np.linalg.norm(near.goal - tip))
+        tip = reach.tip
+        observation, info = near.reset()  # the next episode starts where the robot is
+        distances.append(np.linalg.norm(reach.goal - tip))
+        # The reset's observation and info are of the new goal, from the same measurement.
+        assert np.array_equal(observation["desired_goal"], reach.goal.astype(np.float32))
+        assert info["error"] == pytest.approx(np.linalg.norm(reach.tip - reach.goal))
     assert max(distances) <= 1.5 * 0.002 and min(distances) < 0.5 * 0.002 < max(distances)
-    half = CTRReachEnv(near_goal_fraction=0.5)
+    half = near_goals(near_goal_fraction=0.5)
     half.reset(seed=1)
     far = 0
     for _ in range(40):
-        tip = half.tip
+        tip = half.unwrapped.tip
         half.reset()
-        far += np.linalg.norm(half.goal - tip) > 2.0 * half.goal_tolerance
+        far += np.linalg.norm(half.unwrapped.goal - tip) > 2.0 * 0.002
     assert 8 <= far <= 32  # about half are workspace goals
-    _assert_off_keeps_the_papers_goals(near_goal_fraction=0.0)
-    _assert_fraction_is_checked("near_goal_fraction")
+    # Off (the default), the wrapper draws nothing: the paper's goals, draw for draw.
+    plain, off = gym.make(ctr_core.ENV_ID, substeps=1), near_goals()
+    plain.reset(seed=3)
+    off.reset(seed=3)
+    for _ in range(3):
+        assert np.array_equal(plain.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
+    given = np.array([0.05, 0.0, 0.2])
+    assert np.array_equal(near.reset(options={"goal": given})[0]["desired_goal"],
+                          given.astype(np.float32))  # a goal given is kept
+    assert wrap(gym.make(ctr_core.ENV_ID), None).spec.id == ctr_core.ENV_ID  # not wrapped
+    for bad in (-0.1, 1.5, "0.5", True, None, float("nan")):
+        with pytest.raises(ValueError, match="near_goal_fraction"):
+            near_goals(near_goal_fraction=bad)
     for bad in (0, -1.0, float("inf"), "2"):
         with pytest.raises(ValueError, match="near_goal_radius"):
-            CTRReachEnv(near_goal_radius=bad)
-
-
-def test_rim_goals_lie_farther_from_the_axis_and_are_off_by_default() -> None:
-    def lateral_goal_radii(env: CTRReachEnv, seed: int, episodes: int = 30) -> np.ndarray:
-        env.reset(seed=seed)
-        radii = []
-        for _ in range(episodes):
-            env.reset()
-            radii.append(np.hypot(*env.goal[:2]))
-            # the goal is still the tip of the joints it was drawn from
-            np.testing.assert_allclose(env.robot.forward(env.goal_joints).position, env.goal)
-        return np.array(radii)
-
-    uniform = lateral_goal_radii(CTRReachEnv(), seed=4)
-    rim = lateral_goal_radii(CTRReachEnv(rim_goal_fraction=1.0, rim_goal_draws=8), seed=4)
-    # The best of 8 draws: the 123.5 mm rim of the Table I robot's lateral reach.
-    assert np.median(rim) > np.median(uniform) and np.median(rim) > 0.118
-    assert rim.max() < 0.124
-    _assert_off_keeps_the_papers_goals(rim_goal_fraction=0.0, rim_goal_draws=8)
-    _assert_fraction_is_checked("rim_goal_fraction")
-    for bad in (1, 0, 2.0, "4", True):
-        with pytest.raises(ValueError, match="rim_goal_draws"):
-            CTRReachEnv(rim_goal_draws=bad)
+            near_goals(near_goal_radius=bad)
 
 
 def test_true_tip_reward_keeps_the_measured_error_for_the_policy() -> None:
@@ -398,47 +346,3 @@ def test_substeps_apply_the_increment_repeatedly() -> None:
                                                      0, 0], atol=1e-12)
     with pytest.raises(ValueError, match="substeps"):
         CTRReachEnv(substeps=0)
-
-
-def test_retry_failed_fraction_keeps_a_failed_goal_and_is_off_by_default() -> None:
-    def episode(env, action) -> bool:  # whether it succeeded within 3 steps
-        for _ in range(3):
-            _, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
-        return info["is_success"]
-
-    still = np.zeros(6)
-    retry = gym.make(ctr_core.ENV_ID, max_episode_steps=3, curriculum="constant",
-                     retry_failed_fraction=0.999)
-    retry.reset(seed=0)
-    goal = retry.unwrapped.goal.copy()
-    assert not episode(retry, still)  # a workspace goal is not reached standing still
-    joints = retry.unwrapped.joints
-    observation, _ = retry.reset()
-    assert np.array_equal(retry.unwrapped.goal, goal)  # the failed goal again
-    assert np.array_equal(retry.unwrapped.joints, joints)  # from where the failure ended
-    assert np.allclose(observation["desired_goal"], goal)
-    # After a success the next goal is new, however high the fraction.
-    retry.unwrapped.set_goal(retry.unwrapped.tip)
-    assert episode(retry, still)
-    reached = retry.unwrapped.goal.copy()
-    retry.reset()
-    assert not np.array_equal(retry.unwrapped.goal, reached)
-    # A reset to given joints, or to random starts, draws a new goal.
-    failed = retry.unwrapped.goal.copy()
-    assert not episode(retry, still)
-    retry.reset(options={"joints": retry.unwrapped.robot.home_joints})
-    assert not np.array_equal(retry.unwrapped.goal, failed)
-    # Off (the default), goals are those of the paper's env, draw for draw.
-    default = gym.make(ctr_core.ENV_ID, max_episode_steps=3)
-    off = gym.make(ctr_core.ENV_ID, max_episode_steps=3, retry_failed_fraction=0.0)
-    default.reset(seed=4)
-    off.reset(seed=4)
-    for _ in range(2):
-        episode(default, still)
-        episode(off, still)
-        assert np.array_equal(default.reset()[0]["desired_goal"], off.reset()[0]["desired_goal"])
-    for bad in (-0.1, 1.0, 1.5, "0.5", True, None, float("nan")):
-        with pytest.raises(ValueError, match="retry_failed_fraction"):
-            CTRReachEnv(retry_failed_fraction=bad)

@@ -38,7 +38,7 @@ SMOKE_CONFIG = {
     "max_episode_steps": 40,
     "checkpoint_every": 300,
     "env": {"representation": "egocentric", "curriculum": "linear",
-            "curriculum_steps": 2000},
+            "curriculum_steps": 2000, "substeps": 1},
     "algo": {"n_envs": 2, "learning_starts": 100, "batch_size": 32, "buffer_size": 5000,
              "net_arch": [32, 32]},
     "eval": {"every_steps": 300, "episodes": 2},
@@ -292,72 +292,36 @@ def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path
         load_config(config_path)
 
 
-def test_config_can_keep_episodes_going_after_success_but_evaluates_the_reach(
-        tmp_path: Path) -> None:
+def test_near_goals_are_a_training_only_section_validated_on_load(tmp_path: Path) -> None:
+    """Near goals (ctr_core.goal_sampling): in the training envs only (evaluations keep Table
+    II's goals), off by default, and a bad value or a key in the wrong section names itself."""
     from config import ConfigError
 
-    config_path = tmp_path / "hold.yaml"
-    settings = copy.deepcopy(SMOKE_CONFIG)
-    settings["env"].update(curriculum="constant", final_tolerance=0.5,
-                           terminate_on_success=False)
-    config_path.write_text(yaml.safe_dump(settings))
-    config = load_config(config_path)
-    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[
-        "terminate_on_success"] is True  # the paper's episodes end at success
-    assert config.eval_env_kwargs()["terminate_on_success"] is True  # Table II's protocol
-    env = training_envs(config.env_kwargs(), 1, 0, 5)
-    try:
-        env.reset()
-        dones = [env.step(np.zeros((1, 6)))[2][0] for _ in range(5)]
-    finally:
-        env.close()
-    assert dones == [False] * 4 + [True]  # every step succeeds; only the time limit ends it
-    settings["env"]["terminate_on_success"] = "no"
-    config_path.write_text(yaml.safe_dump(settings))
-    with pytest.raises(ConfigError, match="terminate_on_success"):
-        load_config(config_path)
-    settings["env"].update(terminate_on_success=True, success_steps=4)
-    config_path.write_text(yaml.safe_dump(settings))
-    assert load_config(config_path).eval_env_kwargs()["success_steps"] == 1
-    for bad in (0, 2.5, "4"):
-        settings["env"]["success_steps"] = bad
-        config_path.write_text(yaml.safe_dump(settings))
-        with pytest.raises(ConfigError, match="success_steps"):
-            load_config(config_path)
-
-
-@pytest.mark.parametrize("fraction, good, bad_values", [
-    ("near_goal_fraction", {"near_goal_fraction": 0.5, "near_goal_radius": 3},
-     [("near_goal_fraction", 1.2), ("near_goal_fraction", "half"), ("near_goal_radius", 0),
-      ("near_goal_radius", True)]),
-    ("retry_failed_fraction", {"retry_failed_fraction": 0.3},
-     [("retry_failed_fraction", 1.0), ("retry_failed_fraction", -0.2),
-      ("retry_failed_fraction", "often"), ("retry_failed_fraction", True),
-      ("retry_failed_fraction", float("nan"))]),
-    ("rim_goal_fraction", {"rim_goal_fraction": 0.5, "rim_goal_draws": 8},
-     [("rim_goal_fraction", 1.5), ("rim_goal_fraction", "most"), ("rim_goal_draws", 1),
-      ("rim_goal_draws", 2.5), ("rim_goal_draws", True)]),
-])
-def test_config_training_goal_options_train_only_and_are_validated(
-        tmp_path: Path, fraction: str, good: dict, bad_values: list) -> None:
-    """Near goals, retried failed goals and rim goals: training only (off by default and in every
-    evaluation, which keeps Table II's goals), and a bad value names its key."""
-    from config import ConfigError
+    from ctr_core.goal_sampling import NearGoals
 
     config_path = tmp_path / "goals.yaml"
     settings = copy.deepcopy(SMOKE_CONFIG)
-    settings["env"].update(good)
+    settings["goal_sampling"] = {"near_goal_fraction": 0.5, "near_goal_radius": 3}
     config_path.write_text(yaml.safe_dump(settings))
     config = load_config(config_path)
-    for key, value in good.items():
-        assert config.env_kwargs()[key] == value
-    assert config.eval_env_kwargs()[fraction] == 0.0
-    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").env[fraction] == 0.0
-    for key, bad in bad_values:
+    assert config.goal_sampling == {"near_goal_fraction": 0.5, "near_goal_radius": 3.0}
+    assert "near_goal_fraction" not in config.eval_env_kwargs()
+    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").goal_sampling[
+        "near_goal_fraction"] == 0.0
+    env = training_envs(config.env_kwargs(), 1, 0, 5, goal_sampling=config.goal_sampling)
+    try:
+        assert env.env_is_wrapped(NearGoals) == [True]
+    finally:
+        env.close()
+    for section, key, bad in (("goal_sampling", "near_goal_fraction", 1.2),
+                              ("goal_sampling", "near_goal_fraction", "half"),
+                              ("goal_sampling", "near_goal_radius", 0),
+                              ("goal_sampling", "near_goal_radius", True),
+                              ("env", "near_goal_fraction", 0.5)):
         broken = copy.deepcopy(settings)
-        broken["env"][key] = bad
+        broken[section][key] = bad
         config_path.write_text(yaml.safe_dump(broken))
-        with pytest.raises(ConfigError, match=key):
+        with pytest.raises(ConfigError, match=f"{section}: .*{key}"):
             load_config(config_path)
 
 
@@ -549,7 +513,7 @@ def test_goal_distance_limit_is_exported_loaded_and_overridden(smoke_run: Path,
     # Overrides: 0 is no limit, a number replaces the policy's, a bad one is refused.
     assert PolicyRuntime.load(limited, goal_distance_limit=0.0).goal_distance_limit is None
     assert PolicyRuntime.load(plain, goal_distance_limit=0.02).goal_distance_limit == 0.02
-    with pytest.raises(ValueError, match="goal distance limit"):
+    with pytest.raises(ValueError, match="goal_distance_limit must be >= 0"):
         PolicyRuntime.load(plain, goal_distance_limit=-0.02)
     with pytest.raises(SystemExit):
         export_main([str(smoke_run / "model.zip"), "--out", str(tmp_path / "bad"),

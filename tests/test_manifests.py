@@ -75,11 +75,13 @@ TRAINING_ONLY_DEPENDENCIES = {
 }
 
 # The ctr_core modules that import the training stack, directly or through another of these
-# at module level: the gymnasium environment, its roll-outs and the DDPG training. Their
-# imports are kept out of ctr_core's manifest, so only training/ and the tests may use them.
+# at module level: the gymnasium environment, its goal-sampling wrappers, its roll-outs and
+# the DDPG training. Their imports are kept out of ctr_core's manifest, so only training/ and
+# the tests may use them.
 TRAINING_ONLY_CTR_CORE_MODULES = frozenset({
     "ctr_core.env",
     "ctr_core.evaluation",
+    "ctr_core.goal_sampling",
     "ctr_core.learning",
 })
 

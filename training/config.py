@@ -9,9 +9,10 @@ from typing import Any
 
 import yaml
 
-from ctr_core.curriculum import CurriculumKind
-from ctr_core.joints import Representation
+from ctr_core.goal_sampling import NEAR_GOALS
 from ctr_core.observation import InputScaling
+from ctr_core.parameters import ParameterError
+from ctr_core.settings import ENV
 
 # The authors' values (their public code and the paper) unless a config overrides them.
 DEFAULT_ALGO: dict[str, Any] = {
@@ -46,37 +47,6 @@ DEFAULT_ALGO: dict[str, Any] = {
     # One process per env; the gradient steps run while the envs step (both cores busy).
     "subprocess_envs": True,
 }
-DEFAULT_ENV: dict[str, Any] = {
-    "representation": "egocentric",
-    "curriculum": "decay",
-    "initial_tolerance": 0.020,
-    "final_tolerance": 0.001,
-    "curriculum_steps": 200_000,
-    "noise": None,
-    "max_extension_step": 1.0e-3,
-    "max_rotation_step": 0.0872664626,
-    "substeps": 1,
-    "resample_start": False,
-    # Noisy env only: reward (and HER's achieved goal) on the true tip, the policy still seeing
-    # the measured one. Off in the paper's robust run.
-    "reward_on_true_tip": False,
-    # False: training episodes run to their time limit, so the policy also learns to stay at
-    # the goal (under noise: not to chase it). The paper's episodes end at success.
-    "terminate_on_success": True,
-    # N > 1: an episode ends only after N successful steps in a row (training only).
-    "success_steps": 1,
-    # p > 0: that share of training episodes gets a goal within near_goal_radius tolerances of
-    # the tip, where sensor noise is as large as the error (training only).
-    "near_goal_fraction": 0.0,
-    "near_goal_radius": 2.0,
-    # p in [0, 1): after a failed episode, that share of resets keeps its goal, so the next
-    # episode starts again where the failure (a swing across the goal) ended (training only).
-    "retry_failed_fraction": 0.0,
-    # p > 0: that share of goals is the one farthest from the robot's axis of rim_goal_draws
-    # sampled goals: more on the workspace's rim, where most far-off failures are (training only).
-    "rim_goal_fraction": 0.0,
-    "rim_goal_draws": 4,
-}
 # background: the evaluation episodes run in a worker process (the second core) while
 # training goes on.
 DEFAULT_EVAL: dict[str, Any] = {"every_steps": 20_000, "episodes": 100, "seed": 12345,
@@ -96,7 +66,8 @@ class TrainingConfig:
     :param seed: seed of envs and networks
     :param max_episode_steps: time limit per episode
     :param checkpoint_every: steps between checkpoints (model and replay buffer)
-    :param env: CTRReach-v0 keyword arguments
+    :param env: CTRReach-v0 keyword arguments (:data:`ctr_core.settings.ENV`)
+    :param goal_sampling: training-only goal sampling (:data:`ctr_core.goal_sampling.NEAR_GOALS`)
     :param algo: DDPG + HER settings
     :param scaling: input scaling of the networks
     :param eval: periodic evaluation settings
@@ -109,7 +80,8 @@ class TrainingConfig:
     seed: int = 0
     max_episode_steps: int = 150
     checkpoint_every: int = 25_000
-    env: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_ENV))
+    env: dict[str, Any] = field(default_factory=ENV.defaults)
+    goal_sampling: dict[str, Any] = field(default_factory=NEAR_GOALS.defaults)
     algo: dict[str, Any] = field(default_factory=lambda: copy.deepcopy(DEFAULT_ALGO))
     scaling: InputScaling = field(default_factory=InputScaling)
     eval: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_EVAL))
@@ -120,17 +92,17 @@ class TrainingConfig:
 
     def eval_env_kwargs(self) -> dict[str, Any]:
         """Evaluation at the final tolerance from the start, same noise, fresh start states,
-        success judged on the measured tip and ending the episode (as ``evaluate.py`` and a
-        robot judge it)."""
+        the paper's goals, success judged on the measured tip (as ``evaluate.py`` and a robot
+        judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
-                    reward_on_true_tip=False, terminate_on_success=True, success_steps=1,
-                    near_goal_fraction=0.0, retry_failed_fraction=0.0, rim_goal_fraction=0.0)
+                    reward_on_true_tip=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name, "total_steps": self.total_steps, "seed": self.seed,
             "max_episode_steps": self.max_episode_steps,
-            "checkpoint_every": self.checkpoint_every, "env": self.env, "algo": self.algo,
+            "checkpoint_every": self.checkpoint_every, "env": self.env,
+            "goal_sampling": self.goal_sampling, "algo": self.algo,
             "scaling": self.scaling.to_dict(), "eval": self.eval, "fine_tunes": self.fine_tunes,
         }
 
@@ -151,12 +123,38 @@ def _merge(defaults: dict[str, Any], given: Any, where: str) -> dict[str, Any]:
     return merged
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _is_integer(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+TOP_LEVEL = {"name", "total_steps", "seed", "max_episode_steps", "checkpoint_every", "env",
+             "goal_sampling", "algo", "scaling", "eval", "fine_tunes"}
+
+
+def _read_mapping(path: Path) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"{path}: cannot read config: {error}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    unknown = sorted(set(data) - TOP_LEVEL)
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {unknown}")
+    return data
+
+
+def _checked_section(schema, given: Any, where: str) -> dict[str, Any]:
+    """A section of settings of ``schema`` (``ctr_core.settings``), checked over its
+    defaults."""
+    if given is None:
+        return schema.defaults()
+    if not isinstance(given, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {given!r}")
+    try:
+        return schema.check(given)
+    except ParameterError as error:
+        raise ConfigError(f"{where}: {error}") from None
 
 
 def load_config(path: str | Path) -> TrainingConfig:
@@ -165,17 +163,7 @@ def load_config(path: str | Path) -> TrainingConfig:
     :raises ConfigError: unreadable file, unknown key or bad value
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f"{path}: cannot read config: {error}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping")
-    top = {"name", "total_steps", "seed", "max_episode_steps", "checkpoint_every", "env",
-           "algo", "scaling", "eval", "fine_tunes"}
-    unknown = sorted(set(data) - top)
-    if unknown:
-        raise ConfigError(f"{path}: unknown key(s) {unknown}")
+    data = _read_mapping(path)
     scaling = _merge(InputScaling().to_dict(), data.get("scaling"), f"{path}: scaling")
     config = TrainingConfig(
         name=str(data.get("name", path.stem)),
@@ -183,52 +171,39 @@ def load_config(path: str | Path) -> TrainingConfig:
         seed=int(data.get("seed", 0)),
         max_episode_steps=int(data.get("max_episode_steps", 150)),
         checkpoint_every=int(data.get("checkpoint_every", 25_000)),
-        env=_merge(DEFAULT_ENV, data.get("env"), f"{path}: env"),
+        env=_checked_section(ENV, data.get("env"), f"{path}: env"),
+        goal_sampling=_checked_section(NEAR_GOALS, data.get("goal_sampling"),
+                                       f"{path}: goal_sampling"),
         algo=_merge(DEFAULT_ALGO, data.get("algo"), f"{path}: algo"),
         scaling=InputScaling(**{key: float(value) for key, value in scaling.items()}),
         eval=_merge(DEFAULT_EVAL, data.get("eval"), f"{path}: eval"),
         fine_tunes=data.get("fine_tunes"),
     )
+    _check_run(config, path)
+    _check_algo(config.algo, f"{path}: algo")
+    return config
+
+
+def _check_run(config: TrainingConfig, path: Path) -> None:
     if config.fine_tunes is not None and (not isinstance(config.fine_tunes, str)
                                           or not config.fine_tunes):
         raise ConfigError(f"{path}: fine_tunes must be a config name")
-    try:
-        Representation(config.env["representation"])
-        CurriculumKind(config.env["curriculum"])
-    except ValueError as error:
-        raise ConfigError(f"{path}: env: {error}") from None
     for key in ("total_steps", "max_episode_steps", "checkpoint_every"):
         if getattr(config, key) <= 0:
             raise ConfigError(f"{path}: {key} must be positive")
-    for section, key in (("algo", "subprocess_envs"), ("algo", "her_terminal_on_success"),
-                         ("env", "reward_on_true_tip"), ("env", "terminate_on_success"),
-                         ("eval", "background")):
-        if not isinstance(getattr(config, section)[key], bool):
-            raise ConfigError(f"{path}: {section}: {key} must be true or false")
-    steps = config.env["success_steps"]
-    if not _is_integer(steps) or steps < 1:
-        raise ConfigError(f"{path}: env: success_steps must be a positive integer")
-    fraction, radius = config.env["near_goal_fraction"], config.env["near_goal_radius"]
-    if not _is_number(fraction) or not 0.0 <= fraction <= 1.0:
-        raise ConfigError(f"{path}: env: near_goal_fraction must be a number in [0, 1]")
-    if not _is_number(radius) or not 0.0 < radius < float("inf"):
-        raise ConfigError(f"{path}: env: near_goal_radius must be a positive number"
-                          " (of tolerances)")
-    retry = config.env["retry_failed_fraction"]
-    if not _is_number(retry) or not 0.0 <= retry < 1.0:
-        raise ConfigError(f"{path}: env: retry_failed_fraction must be a number in [0, 1)")
-    rim, draws = config.env["rim_goal_fraction"], config.env["rim_goal_draws"]
-    if not _is_number(rim) or not 0.0 <= rim <= 1.0:
-        raise ConfigError(f"{path}: env: rim_goal_fraction must be a number in [0, 1]")
-    if not _is_integer(draws) or draws < 2:
-        raise ConfigError(f"{path}: env: rim_goal_draws must be an integer >= 2")
-    free, n_envs = config.algo["noise_free_envs"], config.algo["n_envs"]
+    if not isinstance(config.eval["background"], bool):
+        raise ConfigError(f"{path}: eval: background must be true or false")
+
+
+def _check_algo(algo: dict[str, Any], where: str) -> None:
+    for key in ("subprocess_envs", "her_terminal_on_success"):
+        if not isinstance(algo[key], bool):
+            raise ConfigError(f"{where}: {key} must be true or false")
+    free, n_envs = algo["noise_free_envs"], algo["n_envs"]
     if not _is_integer(free) or not 0 <= free < n_envs:
-        raise ConfigError(f"{path}: algo: noise_free_envs must be an integer in [0, n_envs), "
+        raise ConfigError(f"{where}: noise_free_envs must be an integer in [0, n_envs), "
                           f"leaving one env exploring")
-    if free and config.algo["action_noise_schedule"] != "tolerance":
-        raise ConfigError(f"{path}: algo: noise_free_envs needs action_noise_schedule: "
-                          f"tolerance")
-    if len(config.algo["action_noise_std"]) != 6:
-        raise ConfigError(f"{path}: algo: action_noise_std needs 6 values")
-    return config
+    if free and algo["action_noise_schedule"] != "tolerance":
+        raise ConfigError(f"{where}: noise_free_envs needs action_noise_schedule: tolerance")
+    if len(algo["action_noise_std"]) != 6:
+        raise ConfigError(f"{where}: action_noise_std needs 6 values")

@@ -318,6 +318,35 @@ def success_landings(rows: list[dict], tolerance_mm: float,
     }
 
 
+def probe_summaries(stalled: list[dict], far: list[dict], model) -> dict:
+    """The critic probes of the stalled episodes and the restarts of the far ones, where the
+    rows have them."""
+    summaries = {}
+    probed = [row["critic"] for row in stalled if "critic" in row]
+    if probed:
+        summaries["critic"] = {
+            "stalled_probed": len(probed),
+            "median_q_actor": median_of(probed, "q_actor"),
+            "q_floor": -1.0 / (1.0 - float(model.gamma)),
+            "with_any_reaching_perturbation": sum(p["perturbed_reaching"] > 0 for p in probed),
+            "median_reaching_perturbations": median_of(probed, "perturbed_reaching"),
+        }
+    restarted = [row["restart"] for row in far if "restart" in row]
+    if restarted:
+        summaries["restart"] = {
+            "far_restarted": len(restarted), "steps": RESTART_STEPS,
+            "jacobian_reached": sum(r["jacobian_success"] for r in restarted),
+            "jacobian_median_steps": median_of(restarted, "jacobian_steps"),
+            "policy_reached": sum(r["policy_success"] for r in restarted),
+            "policy_median_final_error_mm": median_of(restarted, "policy_error_mm"),
+            "policy_median_mean_abs_action": np.median(
+                [r["policy_mean_abs_action"] for r in restarted], axis=0).round(3).tolist(),
+            "policy_median_abs_mean_action": np.median(
+                np.abs([r["policy_mean_action"] for r in restarted]), axis=0).round(3).tolist(),
+        }
+    return summaries
+
+
 def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: float,
              model=None, noise: str | None = None,
              goal_distance_limit: float | None = None, restart_far: bool = False,
@@ -361,28 +390,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
         "by_goal_radius": by_goal_radius(rows, far_mm),
         "success_landings": success_landings(rows, runtime.goal_tolerance * 1e3),
     }
-    probed = [row["critic"] for row in stalled if "critic" in row]
-    if probed:
-        summary["critic"] = {
-            "stalled_probed": len(probed),
-            "median_q_actor": median_of(probed, "q_actor"),
-            "q_floor": -1.0 / (1.0 - float(model.gamma)),
-            "with_any_reaching_perturbation": sum(p["perturbed_reaching"] > 0 for p in probed),
-            "median_reaching_perturbations": median_of(probed, "perturbed_reaching"),
-        }
-    restarted = [row["restart"] for row in far if "restart" in row]
-    if restarted:
-        summary["restart"] = {
-            "far_restarted": len(restarted), "steps": RESTART_STEPS,
-            "jacobian_reached": sum(r["jacobian_success"] for r in restarted),
-            "jacobian_median_steps": median_of(restarted, "jacobian_steps"),
-            "policy_reached": sum(r["policy_success"] for r in restarted),
-            "policy_median_final_error_mm": median_of(restarted, "policy_error_mm"),
-            "policy_median_mean_abs_action": np.median(
-                [r["policy_mean_abs_action"] for r in restarted], axis=0).round(3).tolist(),
-            "policy_median_abs_mean_action": np.median(
-                np.abs([r["policy_mean_action"] for r in restarted]), axis=0).round(3).tolist(),
-        }
+    summary.update(probe_summaries(stalled, far, model))
     if one_step_states:
         summary["one_step"] = one_step_precision(runtime, robot, env, list(one_step_offsets_mm),
                                                  one_step_states, seed)

@@ -36,6 +36,7 @@ import numpy as np
 import ctr_core
 from ctr_core.evaluation import run_episodes
 from ctr_core.parameters import real, real_option
+from ctr_core.settings import POLICY_RUNTIME
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
 
@@ -110,7 +111,8 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     elif controller == "policy":
         raise ValueError("the policy controller needs a policy folder")
     else:
-        env_kwargs = {"curriculum": "constant", "final_tolerance": 1e-3, "substeps": 10}
+        env_kwargs = {"curriculum": "constant",
+                      "final_tolerance": POLICY_RUNTIME["goal_tolerance"].default}
     if goal_tolerance is not None:
         env_kwargs["final_tolerance"] = goal_tolerance
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=max_episode_steps, noise=noise,

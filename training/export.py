@@ -168,7 +168,7 @@ def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], sc
         scaling=scaling.to_dict(),
         max_extension_step=env["max_extension_step"],
         max_rotation_step=env["max_rotation_step"],
-        substeps=int(env.get("substeps", 1)),
+        substeps=env["substeps"],
         widths=[POLICY_INPUT_SIZE] + [weight.shape[0] for weight, _ in weights],
         goal_tolerance=env["final_tolerance"],
         robot=load_robot(env.get("robot_file")),

@@ -371,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
 
     config, out, resume_meta = resolve_run(args, parser)
     env = training_envs(config.env_kwargs(), config.algo["n_envs"], config.seed,
-                        config.max_episode_steps, subprocess=config.algo["subprocess_envs"])
+                        config.max_episode_steps, subprocess=config.algo["subprocess_envs"],
+                        goal_sampling=config.goal_sampling)
     try:
         model, done_steps, wall_before = start_model(config, env, out, args, resume_meta)
     except BaseException:

@@ -12,7 +12,6 @@
   <exec_depend>ctr_ros_util</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

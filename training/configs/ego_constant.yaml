@@ -8,6 +8,5 @@ env:
   initial_tolerance: 0.020     # m, delta(0)
   final_tolerance: 0.001       # m, delta(N_ts)
   curriculum_steps: 200000     # N_ts
-  substeps: 10                 # the action is applied 10 times per step, as the authors' env
 algo:
   n_envs: 2

@@ -16,7 +16,6 @@ env:
   initial_tolerance: 0.020
   final_tolerance: 0.001
   curriculum_steps: 200000
-  substeps: 10
 algo:
   n_envs: 2
   learning_rate: 1.0e-4

@@ -15,7 +15,7 @@ env:
   initial_tolerance: 0.020
   final_tolerance: 0.001
   curriculum_steps: 200000
-  substeps: 10
+goal_sampling:
   near_goal_fraction: 0.5
   near_goal_radius: 2.0
 algo:

@@ -16,7 +16,7 @@ env:
   initial_tolerance: 0.020
   final_tolerance: 0.001
   curriculum_steps: 200000
-  substeps: 10
+goal_sampling:
   near_goal_fraction: 0.3
   near_goal_radius: 5.0
 algo:

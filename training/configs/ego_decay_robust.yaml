@@ -10,6 +10,5 @@ env:
   final_tolerance: 0.001
   curriculum_steps: 200000
   noise: paper
-  substeps: 10                 # the action is applied 10 times per step, as the authors' env
 algo:
   n_envs: 2

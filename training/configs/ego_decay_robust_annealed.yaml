@@ -11,7 +11,6 @@ env:
   final_tolerance: 0.001
   curriculum_steps: 200000
   noise: paper
-  substeps: 10
 algo:
   n_envs: 2
   action_noise_schedule: tolerance

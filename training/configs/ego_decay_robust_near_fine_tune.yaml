@@ -19,8 +19,8 @@ env:
   final_tolerance: 0.001
   curriculum_steps: 200000
   noise: paper
-  substeps: 10
   reward_on_true_tip: true
+goal_sampling:
   near_goal_fraction: 0.5
   near_goal_radius: 2.0
 algo:

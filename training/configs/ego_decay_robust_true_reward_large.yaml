@@ -14,7 +14,6 @@ env:
   final_tolerance: 0.001
   curriculum_steps: 200000
   noise: paper
-  substeps: 10
   reward_on_true_tip: true
 algo:
   n_envs: 2

@@ -1,6 +1,8 @@
 # Parameters of the whole CTR stack (one file for every node): ctr_launch and
 # ctr_stack.launch.py pass it to each node; override single values on the command line
 # (ctr_launch policy.controller:=jacobian, or --ros-args -p controller:=jacobian).
+# Every parameter at its default (ctr_core.settings and the nodes' PARAMETERS; a test keeps
+# them equal); `ros2 param describe` gives each one's unit and range.
 # SI units (m, rad, s); frames per REP 103, the robot base is ctr_base (+z along the tubes).
 
 ctr_sim_node:
@@ -44,13 +46,16 @@ ctr_policy_node:
     policy: ego_decay_robust       # a shipped policy (ego_decay_robust | ego_decay) or a directory
     representation: ""             # policy only: required representation; empty: the policy's
     goal_tolerance: 0.001
+    goal_distance_limit: ""        # policy only: empty: the policy's own; 0: no limit
     rate_hz: 100.0
     robot_file: ""
     frame_id: ctr_base
     clicked_point_goals: true      # also take goals from /clicked_point (RViz Publish Point)
     lockstep: false                # true: answer every state (beside a lockstep sim)
-    damping: 0.001                 # jacobian only
-    gain: 0.5
+    measurement_timeout_s: 0.5     # no command after this long without measurements
+    gain: 0.5                      # jacobian only: the policy brings its own step limits
+    damping: 0.001
+    difference_step: 0.05
     max_extension_step: 0.001
     max_rotation_step: 0.08726646259971647
     substeps: 10

@@ -125,84 +125,108 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    arguments = build_parser().parse_intermixed_args(argv)
-    try:
-        launch, _ = launcher.parse_arguments(arguments.arguments)
-    except launcher.LaunchError as error:
-        print(f"ctr_demo: error: {error}", file=sys.stderr)
-        return 2
-    controller = launch["controller"] if launch["controller"] == "jacobian" \
-        else f"policy {launch['policy']}"
-    stamp = datetime.now().strftime("%Y%m%d_%H%M%S")
-    out = arguments.out or Path("outputs") / "demo" / f"run_{stamp}"
+def output_folder(requested: Path | None) -> Path:
+    """The output folder, made: ``requested`` or ``outputs/demo/run_<time>``.
+
+    :raises ValueError: a folder that is not empty
+    """
+    out = requested or Path("outputs") / "demo" / f"run_{datetime.now():%Y%m%d_%H%M%S}"
     if out.exists() and any(out.iterdir()):
-        print(f"ctr_demo: error: output folder '{out}' is not empty", file=sys.stderr)
-        return 2
+        raise ValueError(f"output folder '{out}' is not empty")
     out.mkdir(parents=True, exist_ok=True)
-    bag = out / "bag"
-    domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
-    lockstep = [] if arguments.realtime else ["lockstep:=true"]
-    transcript: list[str] = []
-    status = launcher.main(["--bag", str(bag), "--duration", str(arguments.duration),
-                            "--domain-id", domain, "record:=true", *lockstep,
-                            *arguments.arguments], transcript)
-    if status != 0:
-        print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
-        return 1
-    # The figures are read from the bag's reliable topics: say so if they miss messages the
-    # nodes published (best-effort sensor topics may lose some by their QoS).
-    missed = bag_problems("\n".join(transcript), best_effort=False)
-    if not arguments.realtime:
-        # In lockstep the recording starts before the goals: a command published before it
-        # would move the start of the figures.
-        before = recorded_counts("\n".join(transcript)).get("/ctr/joint_delta", (0, 0))[1]
+    return out
+
+
+def recording_problems(transcript: list[str], lockstep: bool) -> tuple[list[str], bool]:
+    """What the run's output says of the bag (messages it misses) and, in lockstep, whether a
+    goal reached the controller after its time: (problems, late goals)."""
+    output = "\n".join(transcript)
+    # The figures are read from the bag's reliable topics (best-effort sensor topics may lose
+    # some by their QoS).
+    problems = bag_problems(output, best_effort=False)
+    if lockstep:
+        # The recording starts before the goals: a command published before it would move
+        # the start of the figures.
+        before = recorded_counts(output).get("/ctr/joint_delta", (0, 0))[1]
         if before:
-            missed.append(f"/ctr/joint_delta: {before} commands published before the "
-                          "recording")
-    for problem in missed:
-        print(f"ctr_demo: warning: the bag is incomplete: {problem}", file=sys.stderr)
-    # In lockstep a goal that reaches the controller after its time makes the run depend on
-    # the machine's load: say so.
-    late_goals = any(LATE_GOAL in line for line in transcript)
-    if late_goals and not arguments.realtime:
-        print("ctr_demo: warning: goals reached the controller after their time (the "
-              "trajectory node was held up): another run may differ", file=sys.stderr)
+            problems.append(f"/ctr/joint_delta: {before} commands published before the "
+                            "recording")
+    # A late goal makes a lockstep run depend on the machine's load.
+    return problems, lockstep and any(LATE_GOAL in line for line in transcript)
+
+
+def figures(bag: Path, settle: float, lockstep: bool) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The summary's figures from the bag, and the desired and achieved points.
+
+    :raises ValueError: no command, or no goal after the approach
+    """
     streams = read_stream(bag)
     goal_times, goals, _ = streams["/ctr/goal"]
     tip_times, tips, _ = streams["/ctr/tip_pose_true"]
     command_times, _, _ = streams["/ctr/joint_delta"]
     if len(command_times) == 0:
-        print("ctr_demo: error: the controller sent no command", file=sys.stderr)
-        return 1
+        raise ValueError("the controller sent no command")
     errors, desired, achieved = segment_tracking_errors(
-        goal_times, goals, tip_times, tips, start_time=command_times[0] + arguments.settle)
+        goal_times, goals, tip_times, tips, start_time=command_times[0] + settle)
     if len(errors) == 0:
-        print("ctr_demo: error: no goal after the approach: run longer", file=sys.stderr)
-        return 1
+        raise ValueError("no goal after the approach: run longer")
     duration = command_times[-1] - command_times[0]
     summary = {
-        "controller": controller,
         "goals_counted": int(len(errors)),
         "mean_tracking_error_mm": float(errors.mean() * 1e3),
         "max_tracking_error_mm": float(errors.max() * 1e3),
         "commands": int(len(command_times)),
         "command_rate_hz": float((len(command_times) - 1) / duration) if duration > 0 else 0.0,
-        "bag": str(bag),
-        "mode": "real time" if arguments.realtime else "lockstep",
-        "bag_complete": not missed,
-        "late_goals": late_goals,
     }
-    if not arguments.realtime:
+    if lockstep:
         summary["real_time_factor"], summary["missed_ticks"] = lockstep_figures(streams)
+    return summary, desired, achieved
+
+
+def main(argv: list[str] | None = None) -> int:
+    arguments = build_parser().parse_intermixed_args(argv)
+    try:
+        launch, _ = launcher.parse_arguments(arguments.arguments)
+        out = output_folder(arguments.out)
+    except (launcher.LaunchError, ValueError) as error:
+        print(f"ctr_demo: error: {error}", file=sys.stderr)
+        return 2
+    controller = launch["controller"] if launch["controller"] == "jacobian" \
+        else f"policy {launch['policy']}"
+    bag = out / "bag"
+    domain = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
+    lockstep = not arguments.realtime
+    transcript: list[str] = []
+    status = launcher.main(["--bag", str(bag), "--duration", str(arguments.duration),
+                            "--domain-id", domain, "record:=true",
+                            *(["lockstep:=true"] if lockstep else []), *arguments.arguments],
+                           transcript)
+    if status != 0:
+        print(f"ctr_demo: error: the stack failed (status {status})", file=sys.stderr)
+        return 1
+    problems, late_goals = recording_problems(transcript, lockstep)
+    for problem in problems:
+        print(f"ctr_demo: warning: the bag is incomplete: {problem}", file=sys.stderr)
+    if late_goals:
+        print("ctr_demo: warning: goals reached the controller after their time (the "
+              "trajectory node was held up): another run may differ", file=sys.stderr)
+    try:
+        measured, desired, achieved = figures(bag, arguments.settle, lockstep)
+    except ValueError as error:
+        print(f"ctr_demo: error: {error}", file=sys.stderr)
+        return 1
+    summary = {"controller": controller, **measured, "bag": str(bag),
+               "mode": "lockstep" if lockstep else "real time", "bag_complete": not problems,
+               "late_goals": late_goals}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(desired, achieved, out / "tracking.png",
          f"{controller}: mean tracking error {summary['mean_tracking_error_mm']:.2f} mm"
-         f" ({len(errors)} goals)")
+         f" ({summary['goals_counted']} goals)")
     print(f"output folder: {out} (bag, tracking.png, summary.json)")
     print(f"{summary['commands']} commands at {summary['command_rate_hz']:.1f} Hz, "
-          f"{len(errors)} goals counted, max error {summary['max_tracking_error_mm']:.2f} mm")
-    if not arguments.realtime:
+          f"{summary['goals_counted']} goals counted, max error "
+          f"{summary['max_tracking_error_mm']:.2f} mm")
+    if lockstep:
         print(f"lockstep: real-time factor {summary['real_time_factor']:.2f}, "
               f"{summary['missed_ticks']} missed ticks")
     print(f"mean tracking error: {summary['mean_tracking_error_mm']:.2f} mm")

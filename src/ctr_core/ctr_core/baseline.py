@@ -14,11 +14,11 @@ direction) to the step bounds, and the target joints are projected onto eqs. 3-4
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from ctr_core.robot import N_JOINTS, Robot
+from ctr_core.settings import JACOBIAN
 from ctr_core.simulation import StepLimits
 
 # The controllers a user can pick (the policy node's ``controller`` parameter).
@@ -30,23 +30,22 @@ class JacobianController:
 
     :param robot: the kinematic model
     :param limits: step bounds of one control step (as the robot applies them)
-    :param damping: lambda, in metres of tip motion per normalised step
-    :param gain: fraction of the tip error corrected per step, in (0, 1]
-    :param difference_step: finite-difference step, as a fraction of each joint's step bound
+    :param damping, gain, difference_step: see :data:`ctr_core.settings.JACOBIAN` (defaults,
+        units and bounds)
+    :raises ParameterError: a setting out of its bounds
     """
 
-    def __init__(self, robot: Robot, limits: StepLimits | None = None, damping: float = 1e-3,
-                 gain: float = 1.0, difference_step: float = 0.05) -> None:
-        for name, value in (("damping", damping), ("difference_step", difference_step)):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be positive, got {value}")
-        if not (math.isfinite(gain) and 0.0 < gain <= 1.0):
-            raise ValueError(f"gain must be in (0, 1], got {gain}")
+    def __init__(self, robot: Robot, limits: StepLimits | None = None,
+                 damping: float = JACOBIAN["damping"].default,
+                 gain: float = JACOBIAN["gain"].default,
+                 difference_step: float = JACOBIAN["difference_step"].default) -> None:
+        settings = JACOBIAN.check({"damping": damping, "gain": gain,
+                                   "difference_step": difference_step})
         self.robot = robot
         self.limits = limits if limits is not None else StepLimits()
-        self.damping = float(damping)
-        self.gain = float(gain)
-        self.difference_step = float(difference_step)
+        self.damping = settings["damping"]
+        self.gain = settings["gain"]
+        self.difference_step = settings["difference_step"]
         self._base_torsion: np.ndarray | None = None
 
     def reset(self) -> None:

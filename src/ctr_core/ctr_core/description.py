@@ -138,45 +138,48 @@ def description_from_mapping(data: Any, source: str = "<mapping>") -> RobotDescr
         raise RobotDescriptionError(
             f"{source}: 'tubes' must be a list of exactly 3 tubes (innermost first)"
         )
-    tubes = []
-    for index, tube_data in enumerate(tubes_data):
-        label = f"tube {index + 1}"
-        if not isinstance(tube_data, dict):
-            raise RobotDescriptionError(f"{source}: {label}: expected a mapping")
-        unknown = sorted(set(tube_data) - set(TUBE_FIELDS) - {"name"})
-        if unknown:
-            raise RobotDescriptionError(f"{source}: {label}: unknown field(s) {unknown}")
-        values = {}
-        for field in TUBE_FIELDS:
-            if field not in tube_data:
-                raise RobotDescriptionError(f"{source}: {label}: missing field '{field}'")
-            values[field] = _number(tube_data[field], f"{source}: {label}: field '{field}'")
-        for field in NON_NEGATIVE_FIELDS + POSITIVE_FIELDS:
-            # Zero is allowed where it is meaningful (a solid rod, a straight tube).
-            if field in NON_NEGATIVE_FIELDS and values[field] < 0.0:
-                raise RobotDescriptionError(
-                    f"{source}: {label}: field '{field}' must be >= 0, got {values[field]}"
-                )
-            if field in POSITIVE_FIELDS and values[field] <= 0.0:
-                raise RobotDescriptionError(
-                    f"{source}: {label}: field '{field}' must be positive, got {values[field]}"
-                )
-        if values["straight_length"] + values["curved_length"] <= 0.0:
+    tubes = [_tube(tube_data, index, source) for index, tube_data in enumerate(tubes_data)]
+    _check_nesting(tubes, source)
+    return RobotDescription(name=str(data.get("name", Path(source).stem)), tubes=tuple(tubes))
+
+
+def _tube(tube_data: Any, index: int, source: str) -> Tube:
+    """One tube of a description, its fields checked one by one."""
+    where = f"{source}: tube {index + 1}"
+    if not isinstance(tube_data, dict):
+        raise RobotDescriptionError(f"{where}: expected a mapping")
+    unknown = sorted(set(tube_data) - set(TUBE_FIELDS) - {"name"})
+    if unknown:
+        raise RobotDescriptionError(f"{where}: unknown field(s) {unknown}")
+    values = {}
+    for field in TUBE_FIELDS:
+        if field not in tube_data:
+            raise RobotDescriptionError(f"{where}: missing field '{field}'")
+        values[field] = _number(tube_data[field], f"{where}: field '{field}'")
+    for field in NON_NEGATIVE_FIELDS + POSITIVE_FIELDS:
+        # Zero is allowed where it is meaningful (a solid rod, a straight tube).
+        if field in NON_NEGATIVE_FIELDS and values[field] < 0.0:
             raise RobotDescriptionError(
-                f"{source}: {label}: field 'straight_length' + 'curved_length' must be positive"
-            )
-        if values["precurvature"] < 0.0:
+                f"{where}: field '{field}' must be >= 0, got {values[field]}")
+        if field in POSITIVE_FIELDS and values[field] <= 0.0:
             raise RobotDescriptionError(
-                f"{source}: {label}: field 'precurvature' must be >= 0 (the bending direction is"
-                f" the material x axis), got {values['precurvature']}"
-            )
-        if values["inner_diameter"] >= values["outer_diameter"]:
-            raise RobotDescriptionError(
-                f"{source}: {label}: field 'inner_diameter' ({values['inner_diameter']}) must be"
-                f" below 'outer_diameter' ({values['outer_diameter']})"
-            )
-        name = str(tube_data.get("name", f"tube_{index + 1}"))
-        tubes.append(Tube(name=name, **values))
+                f"{where}: field '{field}' must be positive, got {values[field]}")
+    if values["straight_length"] + values["curved_length"] <= 0.0:
+        raise RobotDescriptionError(
+            f"{where}: field 'straight_length' + 'curved_length' must be positive")
+    if values["precurvature"] < 0.0:
+        raise RobotDescriptionError(
+            f"{where}: field 'precurvature' must be >= 0 (the bending direction is the material"
+            f" x axis), got {values['precurvature']}")
+    if values["inner_diameter"] >= values["outer_diameter"]:
+        raise RobotDescriptionError(
+            f"{where}: field 'inner_diameter' ({values['inner_diameter']}) must be below "
+            f"'outer_diameter' ({values['outer_diameter']})")
+    return Tube(name=str(tube_data.get("name", f"tube_{index + 1}")), **values)
+
+
+def _check_nesting(tubes: list[Tube], source: str) -> None:
+    """Each tube fits inside the next and is no shorter than it."""
     for inner, outer in zip(tubes, tubes[1:]):
         if inner.outer_diameter >= outer.inner_diameter:
             raise RobotDescriptionError(
@@ -191,7 +194,6 @@ def description_from_mapping(data: Any, source: str = "<mapping>") -> RobotDescr
                 f"{source}: {outer.name}: field 'straight_length' + 'curved_length'"
                 f" ({outer.length}) must not exceed the length of {inner.name} ({inner.length})"
             )
-    return RobotDescription(name=str(data.get("name", Path(source).stem)), tubes=tuple(tubes))
 
 
 def load_description(path: str | Path | None = None) -> RobotDescription:

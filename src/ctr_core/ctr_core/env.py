@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -13,22 +12,12 @@ from gymnasium import spaces
 from ctr_core.curriculum import CurriculumKind, GoalTolerance
 from ctr_core.joints import Representation
 from ctr_core.observation import MEASUREMENT_OFFSET, make_observation
-from ctr_core.parameters import real
 from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
+from ctr_core.settings import ENV
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 
 __all__ = ["CTRReachEnv", "SensorNoise"]
-
-
-def _checked_number(name: str, value, minimum: float, strict: bool = False,
-                    maximum: float | None = None) -> float:
-    """:func:`ctr_core.parameters.real` for a keyword argument: a number type only (no
-    strings), finite, in range; else a ValueError naming it."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                     np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    return real(name, value, minimum, strict, maximum)
 
 
 class CTRReachEnv(gym.Env):
@@ -41,26 +30,23 @@ class CTRReachEnv(gym.Env):
     tip positions of uniformly sampled valid joints (minimum-energy equilibrium).
 
     ## Action Space
-    ``Box(-1, 1, (6,))``, scaled to joint increments (eq. 6):
+    ``Box(-1, 1, (6,), float32)``, scaled to joint increments (eq. 6) and applied
+    ``substeps`` times per step, each projected onto the valid joints (eqs. 3-4) and solved:
 
-    | index | action                 | unit at +1                   |
-    |-------|------------------------|------------------------------|
-    | 0-2   | delta beta_1..3        | ``max_extension_step`` (m)   |
-    | 3-5   | delta alpha_1..3       | ``max_rotation_step`` (rad)  |
-
-    The increment is applied ``substeps`` times per step (each a continuation solve; the
-    authors' environment applied its action 10 times), and the new joints are projected onto
-    the valid joint space (eqs. 3-4) after each.
+    | index | action           | unit at +1, per substep     |
+    |-------|------------------|-----------------------------|
+    | 0-2   | delta beta_1..3  | ``max_extension_step`` (m)  |
+    | 3-5   | delta alpha_1..3 | ``max_rotation_step`` (rad) |
 
     ## Observation Space
-    Goal-env ``Dict``:
+    Goal-env ``Dict`` (float32):
 
-    | key             | content                                                | unit    |
-    |-----------------|--------------------------------------------------------|---------|
-    | `observation`   | cos alpha_i, sin alpha_i, beta_i per tube (eq. 1, in   | -, m    |
-    |                 | the chosen representation), then the goal tolerance    | m       |
-    | `achieved_goal` | measured tip position                                  | m       |
-    | `desired_goal`  | goal position                                          | m       |
+    | key             | content                                               | unit  |
+    |-----------------|-------------------------------------------------------|-------|
+    | `observation`   | cos alpha_i, sin alpha_i, beta_i per tube (eq. 1, in  | -, m  |
+    |                 | the chosen representation), then the goal tolerance   | m     |
+    | `achieved_goal` | measured tip position                                 | m     |
+    | `desired_goal`  | goal position                                         | m     |
 
     The goal error of eq. 5 is formed from the two goals by
     :func:`ctr_core.observation.policy_input`, so hindsight relabelling keeps it consistent.
@@ -70,51 +56,25 @@ class CTRReachEnv(gym.Env):
 
     ## Rewards
     Sparse (eq. 7): 0 if ``||achieved - desired|| <= delta(t)``, else -1, with ``delta(t)`` the
-    curriculum tolerance in force when the step was taken (``info["goal_tolerance"]``). The
-    achieved goal is the measured tip, as a robot would judge it; ``reward_on_true_tip``
-    judges the true one instead (a training signal a simulator has and the robot does not),
-    which the sensor noise then no longer blurs.
+    curriculum tolerance in force when the step was taken (``info["goal_tolerance"]``).
 
     ## Starting State
-    Full extension at the first reset; later episodes start where the robot is, unless
-    ``resample_start`` (then uniformly sampled valid joints). ``reset(options=...)`` accepts
-    ``{"joints": q}`` and ``{"goal": xyz}``.
+    Full extension at the first (and every seeded) reset; later episodes start where the robot
+    is, unless ``resample_start`` (uniformly sampled valid joints). ``reset(options=...)``
+    accepts ``{"joints": q}`` and ``{"goal": xyz}``.
 
     ## Episode End
     Terminated when the achieved goal is within the tolerance; truncated by the
-    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``). Training options
-    (the paper's episodes end at the first success): ``success_steps=N`` ends an episode only
-    after N successful steps in a row, and ``terminate_on_success=False`` never, so the
-    robot must also stay at the goal, which under sensor noise means not chasing the noise.
+    ``max_episode_steps`` of the registration (150 for ``CTRReach-v0``).
 
-    ## Goals
-    A goal is the tip of uniformly sampled valid joints. Training option
-    ``near_goal_fraction=p``: that share of episodes instead gets a goal near the true tip,
-    in a uniformly random direction at a distance uniform in [0, ``near_goal_radius`` x the
-    tolerance in force]. Under sensor noise the robot then starts about as close as the noise
-    is large, where moving the whole measured error chases the noise; the paper's episodes
-    hardly ever start there, and end at success before they could stay there.
-    Training option ``retry_failed_fraction=p``: after an episode that ended without success,
-    that share of resets keeps its goal, so the next episode starts again from the state the
-    failure ended in (the robot always starts where the last episode left it). The
-    deterministic policy fails by swinging back and forth across a goal it cannot settle on;
-    with exploration noise such states are rare in training, and a retry gives them episodes.
-    Training option ``rim_goal_fraction=p``: that share of the sampled goals is instead the
-    tip farthest from the robot's axis (largest sqrt(x^2 + y^2)) among ``rim_goal_draws``
-    uniformly sampled ones: more goals on the rim of the workspace, where the tubes are at
-    their bounds and the deterministic policy fails most often.
+    ## Info
+    ``error`` (true tip to goal, m), ``measured_error`` (m), ``goal_tolerance`` (m),
+    ``is_success``, ``snapped`` and ``converged`` (the model solved every substep).
 
     ## Arguments
-    ``representation`` (``"egocentric"`` | ``"proprioceptive"``), ``curriculum`` (``"constant"``
-    | ``"linear"`` | ``"decay"``), ``initial_tolerance`` (20 mm), ``final_tolerance`` (1 mm),
-    ``curriculum_steps`` (N_ts, 200,000), ``curriculum_step_scale`` (curriculum steps per env
-    step: the number of vectorised envs, so the schedule follows the total step count),
-    ``noise`` (None | ``"paper"`` | dict of stds, see :class:`SensorNoise`),
-    ``max_extension_step`` (1 mm), ``max_rotation_step`` (5 deg), ``substeps`` (1),
-    ``resample_start``, ``reward_on_true_tip`` (False), ``terminate_on_success`` (True),
-    ``success_steps`` (1), ``near_goal_fraction`` (0), ``near_goal_radius`` (2 tolerances),
-    ``retry_failed_fraction`` (0, below 1), ``rim_goal_fraction`` (0), ``rim_goal_draws`` (4),
-    ``robot_file`` or ``robot``.
+    Those of :data:`ctr_core.settings.ENV` (names, defaults, units and bounds; the step limits
+    included), and ``robot_file`` or ``robot`` (default: the paper's Table I robot).
+    Training-only goal sampling is a wrapper: :mod:`ctr_core.goal_sampling`.
 
     ## Version History
     * v0: initial version.
@@ -124,70 +84,42 @@ class CTRReachEnv(gym.Env):
 
     def __init__(
         self,
-        representation: Representation | str = Representation.EGOCENTRIC,
-        curriculum: CurriculumKind | str = CurriculumKind.DECAY,
-        initial_tolerance: float = 0.020,
-        final_tolerance: float = 0.001,
-        curriculum_steps: int = 200_000,
-        curriculum_step_scale: int = 1,
-        noise: SensorNoise | str | dict | None = None,
-        max_extension_step: float = 1e-3,
-        max_rotation_step: float = math.radians(5.0),
-        substeps: int = 1,
-        resample_start: bool = False,
-        reward_on_true_tip: bool = False,
-        terminate_on_success: bool = True,
-        success_steps: int = 1,
-        near_goal_fraction: float = 0.0,
-        near_goal_radius: float = 2.0,
-        retry_failed_fraction: float = 0.0,
-        rim_goal_fraction: float = 0.0,
-        rim_goal_draws: int = 4,
+        representation: Representation | str = ENV["representation"].default,
+        curriculum: CurriculumKind | str = ENV["curriculum"].default,
+        initial_tolerance: float = ENV["initial_tolerance"].default,
+        final_tolerance: float = ENV["final_tolerance"].default,
+        curriculum_steps: int = ENV["curriculum_steps"].default,
+        curriculum_step_scale: int = ENV["curriculum_step_scale"].default,
+        noise: SensorNoise | str | dict | None = ENV["noise"].default,
+        max_extension_step: float = ENV["max_extension_step"].default,
+        max_rotation_step: float = ENV["max_rotation_step"].default,
+        substeps: int = ENV["substeps"].default,
+        resample_start: bool = ENV["resample_start"].default,
+        reward_on_true_tip: bool = ENV["reward_on_true_tip"].default,
         robot_file: str | Path | None = None,
         robot: Robot | None = None,
     ) -> None:
         super().__init__()
-        self.representation = Representation(representation)
-        self.tolerance_schedule = GoalTolerance(curriculum, initial_tolerance, final_tolerance,
-                                                curriculum_steps)
-        if int(curriculum_step_scale) != curriculum_step_scale or curriculum_step_scale < 1:
-            raise ValueError(
-                f"curriculum_step_scale must be a positive integer, got {curriculum_step_scale}"
-            )
-        self.limits = StepLimits(max_extension_step, max_rotation_step, int(substeps))
-        self.substeps = self.limits.substeps
-        self.curriculum_step_scale = int(curriculum_step_scale)
-        self.noise = SensorNoise.from_option(noise)
-        self.action_scale = self.limits.increment_bound
-        self.resample_start = bool(resample_start)
-        if not isinstance(reward_on_true_tip, (bool, np.bool_)):
-            raise ValueError(f"reward_on_true_tip must be a boolean, got {reward_on_true_tip!r}")
-        self.reward_on_true_tip = bool(reward_on_true_tip)
-        if not isinstance(terminate_on_success, (bool, np.bool_)):
-            raise ValueError(
-                f"terminate_on_success must be a boolean, got {terminate_on_success!r}")
-        self.terminate_on_success = bool(terminate_on_success)
-        if (isinstance(success_steps, (bool, np.bool_))
-                or not isinstance(success_steps, (int, np.integer)) or success_steps < 1):
-            raise ValueError(f"success_steps must be a positive integer, got {success_steps!r}")
-        self.success_steps = int(success_steps)
-        self.near_goal_fraction = _checked_number("near_goal_fraction", near_goal_fraction,
-                                                  0.0, maximum=1.0)
-        self.near_goal_radius = _checked_number("near_goal_radius", near_goal_radius, 0.0,
-                                                strict=True)
-        self.retry_failed_fraction = _checked_number("retry_failed_fraction",
-                                                     retry_failed_fraction, 0.0, maximum=1.0)
-        if self.retry_failed_fraction >= 1.0:  # an unreachable state would retry forever
-            raise ValueError(f"retry_failed_fraction must be below 1, got {retry_failed_fraction}")
-        self.rim_goal_fraction = _checked_number("rim_goal_fraction", rim_goal_fraction, 0.0,
-                                                 maximum=1.0)
-        if (isinstance(rim_goal_draws, (bool, np.bool_))
-                or not isinstance(rim_goal_draws, (int, np.integer)) or rim_goal_draws < 2):
-            raise ValueError(f"rim_goal_draws must be an integer >= 2, got {rim_goal_draws!r}")
-        self.rim_goal_draws = int(rim_goal_draws)
-        self._success_streak = 0
-        # Whether the last step succeeded; None before the episode's first step.
-        self._last_step_succeeded: bool | None = None
+        settings = ENV.check({
+            "representation": Representation(representation).value,
+            "curriculum": CurriculumKind(curriculum).value,
+            "initial_tolerance": initial_tolerance, "final_tolerance": final_tolerance,
+            "curriculum_steps": curriculum_steps,
+            "curriculum_step_scale": curriculum_step_scale, "noise": noise,
+            "max_extension_step": max_extension_step, "max_rotation_step": max_rotation_step,
+            "substeps": substeps, "resample_start": resample_start,
+            "reward_on_true_tip": reward_on_true_tip,
+        })
+        self.representation = Representation(settings["representation"])
+        self.tolerance_schedule = GoalTolerance(
+            settings["curriculum"], settings["initial_tolerance"], settings["final_tolerance"],
+            settings["curriculum_steps"])
+        self.limits = StepLimits(settings["max_extension_step"], settings["max_rotation_step"],
+                                 settings["substeps"])
+        self.curriculum_step_scale = settings["curriculum_step_scale"]
+        self.noise = SensorNoise.from_option(settings["noise"])
+        self.resample_start = settings["resample_start"]
+        self.reward_on_true_tip = settings["reward_on_true_tip"]
         self.robot = robot if robot is not None else load_robot(robot_file)
         self.curriculum_step = 0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
@@ -202,6 +134,7 @@ class CTRReachEnv(gym.Env):
             "desired_goal": goal_space,
         })
         self._sim: SimulatedRobot | None = None
+        self._measurement: tuple[np.ndarray, np.ndarray] | None = None  # the last (joints, tip)
         self.goal = np.zeros(3)
         self.goal_joints = np.zeros(6)
 
@@ -237,7 +170,18 @@ class CTRReachEnv(gym.Env):
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal must be 3 finite coordinates (m), got {goal!r}")
         self.goal = goal.copy()
-        self._success_streak = 0  # successes in a row count towards this goal only
+
+    def reset_goal(self, goal: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Give the episode just reset another goal (m): its observation and info, as
+        ``reset`` returns them, from the same measurement (no noise is drawn). For wrappers
+        that pick their own goals (:mod:`ctr_core.goal_sampling`); ``goal_joints`` is then
+        unknown (NaN).
+        """
+        self.set_goal(goal)
+        self.goal_joints = np.full(6, np.nan)
+        tolerance = self.goal_tolerance
+        observation = self._observation(tolerance, measure=False)
+        return observation, self._info(observation, tolerance, False, True)
 
     @property
     def joints(self) -> np.ndarray:
@@ -254,34 +198,17 @@ class CTRReachEnv(gym.Env):
             raise RuntimeError("call reset() first")
         return self._sim.state
 
-    def _retry_failed_goal(self) -> bool:
-        """Whether this reset keeps the goal of the episode that just failed (drawn only then,
-        so that runs without retries keep their goals)."""
-        return (self.retry_failed_fraction > 0.0 and self._last_step_succeeded is False
-                and self.np_random.random() < self.retry_failed_fraction)
-
     def _sample_goal(self) -> None:
-        # Draw only when near goals are on, so that runs without them keep their goals.
-        if self.near_goal_fraction > 0.0 and self.np_random.random() < self.near_goal_fraction:
-            direction = self.np_random.normal(size=3)
-            direction /= max(float(np.linalg.norm(direction)), 1e-12)
-            distance = self.np_random.uniform(0.0, self.near_goal_radius * self.goal_tolerance)
-            state = self._require_state()
-            self.goal_joints = state.joints.copy()  # the joints the goal is near
-            self.goal = state.position + distance * direction
-            return
         result = self.robot.sample_tip(self.np_random)
-        # Drawn only when rim goals are on, as near goals.
-        if self.rim_goal_fraction > 0.0 and self.np_random.random() < self.rim_goal_fraction:
-            others = [self.robot.sample_tip(self.np_random)
-                      for _ in range(self.rim_goal_draws - 1)]
-            result = max([result, *others], key=lambda tip: math.hypot(*tip.position[:2]))
         self.goal_joints = result.joints.copy()
         self.goal = result.position.copy()
 
-    def _observation(self, tolerance: float) -> dict[str, np.ndarray]:
+    def _observation(self, tolerance: float, measure: bool = True) -> dict[str, np.ndarray]:
+        """The observation of a new measurement (``measure``), else of the last one."""
         self._require_state()
-        joints, tip = self._sim.measure(self.np_random)
+        if measure or self._measurement is None:
+            self._measurement = self._sim.measure(self.np_random)
+        joints, tip = self._measurement
         achieved, offset = tip, None
         if self.reward_on_true_tip:
             achieved = self._sim.state.position
@@ -336,10 +263,8 @@ class CTRReachEnv(gym.Env):
                 self._sim.reset(start)
         if "goal" in options:
             self.set_goal(options["goal"])
-        elif not (start is None and self._retry_failed_goal()):
+        else:
             self._sample_goal()
-        self._success_streak = 0
-        self._last_step_succeeded = None
         tolerance = self.goal_tolerance
         observation = self._observation(tolerance)
         return observation, self._info(observation, tolerance, False, True)
@@ -357,8 +282,4 @@ class CTRReachEnv(gym.Env):
         observation = self._observation(tolerance)
         info = self._info(observation, tolerance, snapped, converged)
         reward = 0.0 if info["is_success"] else -1.0
-        self._success_streak = self._success_streak + 1 if info["is_success"] else 0
-        self._last_step_succeeded = info["is_success"]
-        terminated = (self.terminate_on_success
-                      and self._success_streak >= self.success_steps)
-        return observation, reward, terminated, False, info
+        return observation, reward, info["is_success"], False, info

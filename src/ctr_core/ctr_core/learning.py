@@ -432,12 +432,14 @@ class ReachEvalCallback(BaseCallback):
 
 
 def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
-                  max_episode_steps: int, subprocess: bool = False) -> VecEnv:
+                  max_episode_steps: int, subprocess: bool = False,
+                  goal_sampling: dict[str, Any] | None = None) -> VecEnv:
     """Vectorised, monitored ``CTRReach-v0`` envs whose curricula advance by ``n_envs`` per
     step (the total step count), seeded ``seed + rank`` at their first reset.
 
     :param subprocess: one process per env, wrapped in :class:`OverlappedVecEnv` (training
         overlaps the env steps); otherwise all in this process (``DummyVecEnv``)
+    :param goal_sampling: training-only goal sampling (:func:`ctr_core.goal_sampling.wrap`)
     """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -447,8 +449,10 @@ def training_envs(env_kwargs: dict[str, Any], n_envs: int, seed: int,
     def factory() -> gym.Env:
         import ctr_core  # noqa: F401  (registers the env id in subprocesses too)
 
+        from ctr_core.goal_sampling import wrap
+
         env = gym.make("CTRReach-v0", max_episode_steps=max_episode_steps, **kwargs)
-        return Monitor(env, info_keywords=("is_success",))
+        return Monitor(wrap(env, goal_sampling), info_keywords=("is_success",))
 
     if not subprocess:
         vec_env = DummyVecEnv([factory] * n_envs)

@@ -21,6 +21,7 @@ from ctr_core.joints import Representation
 from ctr_core.observation import (POLICY_INPUT_SIZE, InputScaling, check_goal_distance_limit,
                                   policy_input)
 from ctr_core.parameters import real_option
+from ctr_core.settings import POLICY_RUNTIME
 from ctr_core.simulation import StepLimits
 
 FORMAT = "ctr-ddpg-actor"
@@ -110,6 +111,51 @@ class PolicyLoadError(RuntimeError):
     """An exported policy is missing, corrupt, or made for another robot or representation."""
 
 
+def _read_metadata(folder: Path) -> dict[str, Any]:
+    """``policy.json`` of an exported policy, of this format and version.
+
+    :raises PolicyLoadError: unreadable, not JSON, another format or version, or a bad goal
+        distance limit
+    """
+    try:
+        metadata = json.loads((folder / METADATA_FILE).read_text())
+    except OSError as error:
+        raise PolicyLoadError(f"policy '{folder}': cannot read {METADATA_FILE}: {error}") \
+            from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:  # not text, or not JSON
+        raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not JSON: {error}") \
+            from None
+    if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+        raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not a {FORMAT} file")
+    if metadata.get("format_version") != FORMAT_VERSION:
+        raise PolicyLoadError(
+            f"policy '{folder}': format version {metadata.get('format_version')} is not"
+            f" supported (expected {FORMAT_VERSION})"
+        )
+    try:
+        check_goal_distance_limit(metadata.get("goal_distance_limit"))
+    except ValueError as error:
+        raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE}: {error}") from None
+    return metadata
+
+
+def _read_weights(folder: Path) -> dict[str, np.ndarray]:
+    """The actor's tensors (``actor.safetensors``).
+
+    :raises PolicyLoadError: missing or corrupt
+    """
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    try:
+        return load_file(str(folder / WEIGHTS_FILE))
+    except FileNotFoundError:
+        raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is missing") from None
+    except (SafetensorError, OSError, ValueError) as error:
+        raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is corrupt: {error}") \
+            from None
+
+
 class PolicyRuntime:
     """A loaded actor: observation dict -> normalised action in [-1, 1]^6.
 
@@ -158,43 +204,17 @@ class PolicyRuntime:
         :param robot_digest: if given, the robot description digest the policy must match
         :param representation: if given, the joint representation the policy must use
         :param goal_distance_limit: None: the policy's own; 0: no limit; > 0: this limit (m)
+            (:data:`ctr_core.settings.POLICY_RUNTIME`)
         :raises PolicyLoadError: missing or corrupt files, or a mismatch
         :raises ValueError: a negative or non-finite ``goal_distance_limit``
         """
-        if goal_distance_limit is not None and goal_distance_limit != 0.0:
-            check_goal_distance_limit(goal_distance_limit)  # before any file is read
-        from safetensors import SafetensorError
-        from safetensors.numpy import load_file
-
+        # Checked before any file is read.
+        goal_distance_limit = POLICY_RUNTIME["goal_distance_limit"].check(goal_distance_limit)
         folder = resolve_policy(policy)
         if not folder.is_dir():
             raise PolicyLoadError(f"policy '{folder}': no such directory")
-        try:
-            metadata = json.loads((folder / METADATA_FILE).read_text())
-        except OSError as error:
-            raise PolicyLoadError(f"policy '{folder}': cannot read {METADATA_FILE}: {error}") \
-                from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:  # not text, or not JSON
-            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not JSON: {error}") \
-                from None
-        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
-            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE} is not a {FORMAT} file")
-        if metadata.get("format_version") != FORMAT_VERSION:
-            raise PolicyLoadError(
-                f"policy '{folder}': format version {metadata.get('format_version')} is not"
-                f" supported (expected {FORMAT_VERSION})"
-            )
-        try:
-            check_goal_distance_limit(metadata.get("goal_distance_limit"))
-        except ValueError as error:
-            raise PolicyLoadError(f"policy '{folder}': {METADATA_FILE}: {error}") from None
-        try:
-            tensors = load_file(str(folder / WEIGHTS_FILE))
-        except FileNotFoundError:
-            raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is missing") from None
-        except (SafetensorError, OSError, ValueError) as error:
-            raise PolicyLoadError(f"policy '{folder}': {WEIGHTS_FILE} is corrupt: {error}") \
-                from None
+        metadata = _read_metadata(folder)
+        tensors = _read_weights(folder)
         try:
             n_layers = int(metadata["network"]["n_layers"])
             weights = [(tensors[f"mu.{k}.weight"], tensors[f"mu.{k}.bias"])

@@ -10,12 +10,12 @@ leaves the robot at the last solved one.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ctr_core.robot import N_JOINTS, ForwardResult, InvalidJointsError, Robot
+from ctr_core.settings import SENSOR_NOISE, STEP_LIMITS
 
 
 @dataclass(frozen=True)
@@ -33,16 +33,16 @@ class SensorNoise:
 
     def __post_init__(self) -> None:
         for name in ("rotation", "extension", "tracking"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"noise std '{name}' must be finite and >= 0, got {value}")
+            object.__setattr__(self, name, SENSOR_NOISE[f"{name}_noise_std"].check(
+                getattr(self, name)))
 
     @classmethod
     def paper(cls) -> "SensorNoise":
-        """The paper's noise-induced set: 1 deg rotation encoder, extension through a gear
-        ratio of 0.001 (0.001 x 1 deg), 0.8 mm tracking (EM tracker precision)."""
-        return cls(rotation=math.radians(1.0), extension=0.001 * math.radians(1.0),
-                   tracking=0.8e-3)
+        """The paper's noise-induced set, :data:`ctr_core.settings.SENSOR_NOISE`'s defaults:
+        1 deg rotation encoder, extension through a gear ratio of 0.001 (0.001 x 1 deg),
+        0.8 mm tracking (EM tracker precision)."""
+        return cls(**{name: SENSOR_NOISE[f"{name}_noise_std"].default
+                      for name in ("rotation", "extension", "tracking")})
 
     @classmethod
     def from_option(cls, option: "SensorNoise | str | dict | None") -> "SensorNoise":
@@ -85,22 +85,16 @@ class SensorNoise:
 class StepLimits:
     """How far one control step may move the joints.
 
-    :param max_extension_step: largest translation increment per substep (m)
-    :param max_rotation_step: largest rotation increment per substep (rad)
-    :param substeps: increments applied per control step (the authors' env applied 10)
+    The fields, their defaults and bounds: :data:`ctr_core.settings.STEP_LIMITS`.
     """
 
-    max_extension_step: float = 1e-3
-    max_rotation_step: float = math.radians(5.0)
-    substeps: int = 1
+    max_extension_step: float = STEP_LIMITS["max_extension_step"].default
+    max_rotation_step: float = STEP_LIMITS["max_rotation_step"].default
+    substeps: int = STEP_LIMITS["substeps"].default
 
     def __post_init__(self) -> None:
-        for name in ("max_extension_step", "max_rotation_step"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be positive, got {value}")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {self.substeps}")
+        for setting in STEP_LIMITS:
+            object.__setattr__(self, setting.name, setting.check(getattr(self, setting.name)))
 
     @property
     def increment_bound(self) -> np.ndarray:

@@ -55,11 +55,10 @@ from functools import partial
 import math
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.clock import Clock, ClockType
@@ -75,12 +74,13 @@ from ctr_core.baseline import CONTROLLERS, JacobianController
 from ctr_core.joints import Representation, joints_from_named
 from ctr_core.kernels import warm_up_announced
 from ctr_core.observation import make_observation
-from ctr_core.parameters import ParameterError, boolean, choice, integer, real
+from ctr_core.parameters import ParameterError, choice
+from ctr_core.settings import JACOBIAN, POLICY_RUNTIME, STEP_LIMITS, Schema, Setting
 from ctr_core.runtime import DEFAULT_POLICY, PolicyLoadError, PolicyRuntime, shipped_policy_names
 from ctr_core.simulation import StepLimits
 from ctr_interfaces.action import Reach
 from ctr_interfaces.msg import ControllerStatus, JointDelta
-from ctr_ros_util import create_counted_publisher, run_node
+from ctr_ros_util import create_counted_publisher, declare_settings, run_node
 
 # Ten seconds of messages at 100 Hz: a reliable writer drops, for a reader that lags, what
 # falls out of its history, and a recorder on a busy machine lags by bursts of a second or
@@ -103,81 +103,61 @@ class ActiveReach:
     done: Future
 
 
+# The node's parameters: its own, the policy runtime's, the jacobian controller's and its step
+# limits (ctr_core.settings).
+PARAMETERS = Schema(
+    "ctr_policy_node",
+    Setting("controller", "policy", "policy: a trained actor; jacobian: the model-based DLS "
+            "baseline", kind="choice", choices=CONTROLLERS),
+    Setting("policy", DEFAULT_POLICY, "a shipped policy's name "
+            f"({', '.join(shipped_policy_names())}) or an exported policy directory",
+            kind="text"),
+    Setting("representation", "", "policy: joint representation the policy must use "
+            "(proprioceptive | egocentric); empty: accept the policy's", kind="text"),
+    POLICY_RUNTIME,
+    Setting("rate_hz", 100.0, "control rate", "Hz", 0.0, strict=True),
+    Setting("robot_file", "", "robot description YAML; empty: the paper's Table I robot",
+            kind="text"),
+    Setting("frame_id", "ctr_base", "frame goals must be given in", kind="text"),
+    # The policy's own step limits come with it (policy.json).
+    *(replace(setting, doc=f"jacobian: {setting.doc}") for setting in (*JACOBIAN, *STEP_LIMITS)),
+    Setting("clicked_point_goals", True, "also take goals from /clicked_point (RViz's Publish "
+            "Point tool)", kind="boolean"),
+    Setting("lockstep", False, "answer every state (a lockstep sim waits for each answer); "
+            "false: at most rate_hz steps a second", kind="boolean"),
+    Setting("measurement_timeout_s", 0.5, "wall time without a joint or tip measurement after "
+            "which the measurements are stale and no command goes out", "s", 0.0, strict=True),
+)
+
+
 class PolicyNode(Node):
     """ROS adapter of :class:`ctr_core.runtime.PolicyRuntime` and
     :class:`ctr_core.baseline.JacobianController`."""
 
     def __init__(self) -> None:
         super().__init__("ctr_policy_node")
-        declarations = (
-            ("controller", "policy", "policy (a trained actor) | jacobian (model-based DLS)"),
-            ("policy", DEFAULT_POLICY, "a shipped policy's name "
-             f"({', '.join(shipped_policy_names())}) or an exported policy directory"),
-            ("representation", "", "policy: joint representation the policy must use "
-             "(proprioceptive | egocentric); empty: accept the policy's"),
-            ("goal_distance_limit", "", "policy: farthest goal the actor is shown (m), a nearer "
-             "sub-goal on the way to a farther one; 0: no limit; empty: the policy's own"),
-            ("goal_tolerance", 1e-3, "goal tolerance (m): success threshold and policy input"),
-            ("rate_hz", 100.0, "control rate (Hz)"),
-            ("robot_file", "", "robot description YAML; empty: the paper's Table I robot"),
-            ("frame_id", "ctr_base", "frame goals must be given in"),
-            ("damping", 1e-3, "jacobian: damping lambda (m per normalised step)"),
-            ("gain", 0.5, "jacobian: fraction of the tip error corrected per step"),
-            ("max_extension_step", 1e-3, "jacobian: translation bound per substep (m)"),
-            ("max_rotation_step", math.radians(5.0), "jacobian: rotation bound per substep (rad)"),
-            ("substeps", 10, "jacobian: substeps per command (as the sim node)"),
-            ("clicked_point_goals", True, "also take goals from /clicked_point (RViz's Publish "
-             "Point tool)"),
-            ("lockstep", False, "answer every state (a lockstep sim waits for each answer); "
-             "false: at most rate_hz steps a second"),
-            ("measurement_timeout_s", 0.5, "wall time without a joint or tip measurement after "
-             "which the measurements are stale and no command goes out (s)"),
-        )
-        for name, default, description in declarations:
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True, dynamic_typing=True))
-        value = {name: parameter.value
-                 for name, parameter in self.get_parameters_by_prefix("").items()}
-        self.controller = choice("controller", value["controller"], CONTROLLERS)
-        self.goal_tolerance = real("goal_tolerance", value["goal_tolerance"], 0.0, strict=True)
-        rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
-        self.frame_id = str(value["frame_id"]) or "ctr_base"
-        clicked_point_goals = boolean("clicked_point_goals", value["clicked_point_goals"])
-        self.lockstep = boolean("lockstep", value["lockstep"])
-        self.measurement_timeout = real("measurement_timeout_s", value["measurement_timeout_s"],
-                                        0.0, strict=True)
-        representation = str(value["representation"]) or None
-        if representation is not None:
-            choice("representation", representation, [kind.value for kind in Representation])
+        value = declare_settings(self, PARAMETERS)
+        self.controller = value["controller"]
+        self.goal_tolerance = value["goal_tolerance"]
+        rate = value["rate_hz"]
+        self.frame_id = value["frame_id"] or "ctr_base"
+        clicked_point_goals = value["clicked_point_goals"]
+        self.lockstep = value["lockstep"]
+        self.measurement_timeout = value["measurement_timeout_s"]
         try:
-            robot = load_robot(str(value["robot_file"]) or None)
+            robot = load_robot(value["robot_file"] or None)
         except (RobotDescriptionError, OSError) as error:
             raise ParameterError(f"robot_file: {error}") from None
         self.reach_radius = float(robot.lengths[0])
         self.runtime: PolicyRuntime | None = None
         self.baseline: JacobianController | None = None
         if self.controller == "policy":
-            limit = value["goal_distance_limit"]
-            limit = None if limit == "" else real("goal_distance_limit", limit, 0.0)
-            try:
-                self.runtime = PolicyRuntime.load(str(value["policy"]),
-                                                  robot_digest=robot.description.digest(),
-                                                  representation=representation,
-                                                  goal_distance_limit=limit)
-            except PolicyLoadError as error:
-                raise ParameterError(str(error)) from None
+            self.runtime = self.load_policy(value, robot)
             self.name = f"policy:{self.runtime.name}"
         else:
-            try:
-                limits = StepLimits(
-                    real("max_extension_step", value["max_extension_step"], 0.0, strict=True),
-                    real("max_rotation_step", value["max_rotation_step"], 0.0, strict=True),
-                    integer("substeps", value["substeps"], 1))
-                self.baseline = JacobianController(
-                    robot, limits, damping=real("damping", value["damping"], 0.0, strict=True),
-                    gain=real("gain", value["gain"], 0.0, strict=True))
-            except ValueError as error:
-                raise ParameterError(str(error)) from None
+            limits = StepLimits(**{setting.name: value[setting.name] for setting in STEP_LIMITS})
+            self.baseline = JacobianController(
+                robot, limits, **{setting.name: value[setting.name] for setting in JACOBIAN})
             self.name = "jacobian"
             warm_up_announced(robot, self.get_logger().info)
 
@@ -203,7 +183,15 @@ class PolicyNode(Node):
         self.measurement_age = 0.0
         self.period = 1.0 / rate
         self.reach: ActiveReach | None = None
+        self.create_endpoints(rate, clicked_point_goals)
+        limit = None if self.runtime is None else self.runtime.goal_distance_limit
+        self.get_logger().info(
+            f"controller {self.name} at {rate:g} Hz, tolerance {self.goal_tolerance * 1e3:g} mm"
+            + ("" if limit is None else f", goal distance limit {limit * 1e3:g} mm")
+            + "; waiting for a goal")
 
+    def create_endpoints(self, rate: float, clicked_point_goals: bool) -> None:
+        """Publishers, subscriptions, the reach action server and the timers."""
         publisher = partial(create_counted_publisher, self)  # counted: see run_node
         self.delta_publisher = publisher(JointDelta, "/ctr/joint_delta", RELIABLE_QOS)
         self.status_publisher = publisher(ControllerStatus, "/ctr/status", RELIABLE_QOS)
@@ -223,11 +211,19 @@ class PolicyNode(Node):
         self.watchdog_timer = self.create_timer(
             min(0.1, self.measurement_timeout / 2.0), self.watch_measurements,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
-        limit = None if self.runtime is None else self.runtime.goal_distance_limit
-        self.get_logger().info(
-            f"controller {self.name} at {rate:g} Hz, tolerance {self.goal_tolerance * 1e3:g} mm"
-            + ("" if limit is None else f", goal distance limit {limit * 1e3:g} mm")
-            + "; waiting for a goal")
+
+    @staticmethod
+    def load_policy(value: dict, robot) -> PolicyRuntime:
+        """The policy named by the parameters, checked against the robot and representation."""
+        representation = value["representation"] or None
+        if representation is not None:
+            choice("representation", representation, [kind.value for kind in Representation])
+        try:
+            return PolicyRuntime.load(value["policy"], robot_digest=robot.description.digest(),
+                                      representation=representation,
+                                      goal_distance_limit=value["goal_distance_limit"])
+        except PolicyLoadError as error:
+            raise ParameterError(str(error)) from None
 
     # Inputs ----------------------------------------------------------------------------------
 

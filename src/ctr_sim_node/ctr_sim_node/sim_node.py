@@ -21,14 +21,12 @@ give the same messages, as fast as the CPUs allow.
 from __future__ import annotations
 
 from functools import partial
-import math
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
@@ -43,13 +41,13 @@ from ctr_core import InvalidJointsError, RobotDescriptionError, load_robot
 from ctr_core.joints import JOINT_NAMES
 from ctr_core.kernels import warm_up_announced
 from ctr_core.lockstep import Answer, LockstepClock
-from ctr_core.parameters import ParameterError, boolean, integer, real, vector
+from ctr_core.parameters import ParameterError
+from ctr_core.settings import SENSOR_NOISE, STEP_LIMITS, Schema, Setting
 from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
 from ctr_interfaces.msg import JointDelta
 from ctr_interfaces.srv import Reset
-from ctr_ros_util import create_counted_publisher, run_node
+from ctr_ros_util import create_counted_publisher, declare_settings, run_node
 
-PAPER_NOISE = SensorNoise.paper()
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Ten seconds at 100 Hz, so that a recorder lagging by a burst loses none (as the policy
 # node's topics).
@@ -64,10 +62,28 @@ REPUBLISH_S = 0.1
 TUBE_COLOURS = ((0.85, 0.33, 0.10), (0.00, 0.45, 0.74), (0.47, 0.67, 0.19))
 
 
-def _descriptor(description: str) -> ParameterDescriptor:
-    # Dynamic typing: `rate_hz:=100` (an integer) must work as well as `rate_hz:=100.0`; the
-    # node converts and checks every value itself, naming the parameter in the error.
-    return ParameterDescriptor(description=description, read_only=True, dynamic_typing=True)
+# The node's parameters: its own, the step limits and the sensor noise (ctr_core.settings).
+PARAMETERS = Schema(
+    "ctr_sim_node",
+    Setting("robot_file", "", "robot description YAML; empty: the paper's Table I robot",
+            kind="text"),
+    Setting("rate_hz", 100.0, "state publishing rate; in lockstep, ticks per sim second", "Hz",
+            0.0, strict=True),
+    Setting("visualization_rate_hz", 10.0, "backbone and marker publishing rate; 0 disables",
+            "Hz", 0.0),
+    SENSOR_NOISE,
+    Setting("seed", 0, "seed of the measurement noise", kind="integer", minimum=0),
+    Setting("initial_joints", (0.0,) * 6, "start joints beta_1..3 (m), alpha_1..3 (rad); "
+            "default full extension", kind="vector", size=6),
+    Setting("frame_id", "ctr_base", "frame of the robot base", kind="text"),
+    STEP_LIMITS,
+    Setting("lockstep", False, "advance one tick only once the command for the current tick "
+            "has arrived; false: real time", kind="boolean"),
+    Setting("lockstep_timeout_s", 1.0, "lockstep: wall time a tick waits for its command "
+            "before it is missed", "s", 0.0, strict=True),
+    Setting("lockstep_stop_s", 0.0, "lockstep: sim time after the first command at which the "
+            "sim holds; 0: never", "s", 0.0),
+)
 
 
 class SimNode(Node):
@@ -75,68 +91,19 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ctr_sim_node")
-        self.declare_parameter("robot_file", "", _descriptor(
-            "robot description YAML; empty: the paper's Table I robot"))
-        self.declare_parameter("rate_hz", 100.0, _descriptor(
-            "state publishing rate (Hz)"))
-        self.declare_parameter("visualization_rate_hz", 10.0, _descriptor(
-            "backbone and marker publishing rate (Hz); 0 disables"))
-        self.declare_parameter("rotation_noise_std", PAPER_NOISE.rotation, _descriptor(
-            "rotation encoder noise std (rad); 0 disables"))
-        self.declare_parameter("extension_noise_std", PAPER_NOISE.extension, _descriptor(
-            "extension encoder noise std (m); 0 disables"))
-        self.declare_parameter("tracking_noise_std", PAPER_NOISE.tracking, _descriptor(
-            "tip tracking noise std per axis (m); 0 disables"))
-        self.declare_parameter("seed", 0, _descriptor("seed of the measurement noise"))
-        self.declare_parameter("initial_joints", [0.0] * 6, _descriptor(
-            "start joints beta_1..3 (m), alpha_1..3 (rad); default full extension"))
-        self.declare_parameter("frame_id", "ctr_base", _descriptor("frame of the robot base"))
-        self.declare_parameter("max_extension_step", 1e-3, _descriptor(
-            "largest translation increment per substep (m)"))
-        self.declare_parameter("max_rotation_step", math.radians(5.0), _descriptor(
-            "largest rotation increment per substep (rad)"))
-        self.declare_parameter("substeps", 10, _descriptor(
-            "increments per joint_delta command (as the training env)"))
-        self.declare_parameter("lockstep", False, _descriptor(
-            "advance one tick only once the command for the current tick has arrived; false: "
-            "real time"))
-        self.declare_parameter("lockstep_timeout_s", 1.0, _descriptor(
-            "lockstep: wall time a tick waits for its command before it is missed (s)"))
-        self.declare_parameter("lockstep_stop_s", 0.0, _descriptor(
-            "lockstep: sim time after the first command at which the sim holds (s); 0: never"))
-
-        value = self.parameter_values()
-        rate = real("rate_hz", value["rate_hz"], 0.0, strict=True)
-        visualization_rate = real("visualization_rate_hz", value["visualization_rate_hz"], 0.0)
-        self.frame_id = str(value["frame_id"])
+        value = declare_settings(self, PARAMETERS)
+        rate = value["rate_hz"]
+        self.frame_id = value["frame_id"]
         if not self.frame_id:
             raise ParameterError("frame_id must not be empty")
-        noise = SensorNoise(rotation=real("rotation_noise_std", value["rotation_noise_std"], 0.0),
-                            extension=real("extension_noise_std", value["extension_noise_std"],
-                                           0.0),
-                            tracking=real("tracking_noise_std", value["tracking_noise_std"], 0.0))
-        limits = StepLimits(
-            real("max_extension_step", value["max_extension_step"], 0.0, strict=True),
-            real("max_rotation_step", value["max_rotation_step"], 0.0, strict=True),
-            integer("substeps", value["substeps"], 1))
-        robot_file = str(value["robot_file"]) or None
-        try:
-            robot = load_robot(robot_file)
-        except (RobotDescriptionError, OSError) as error:
-            raise ParameterError(f"robot_file: {error}") from None
-        self.initial_joints = vector("initial_joints", value["initial_joints"], 6)
-        try:
-            self.sim = SimulatedRobot(robot, limits, noise, self.initial_joints)
-        except (InvalidJointsError, RuntimeError) as error:
-            raise ParameterError(f"initial_joints: {error}") from None
-        warm_up_announced(robot, self.get_logger().info)
-        self.rng = np.random.default_rng(integer("seed", value["seed"], 0))
+        self.sim = self.simulated_robot(value)
+        self.initial_joints = value["initial_joints"]
+        warm_up_announced(self.sim.robot, self.get_logger().info)
+        self.rng = np.random.default_rng(value["seed"])
         self.lockstep: LockstepClock | None = None
-        if boolean("lockstep", value["lockstep"]):
-            stop = real("lockstep_stop_s", value["lockstep_stop_s"], 0.0)
-            self.lockstep = LockstepClock(
-                1.0 / rate, real("lockstep_timeout_s", value["lockstep_timeout_s"], 0.0,
-                                 strict=True), stop or None)
+        if value["lockstep"]:
+            self.lockstep = LockstepClock(1.0 / rate, value["lockstep_timeout_s"],
+                                          value["lockstep_stop_s"] or None)
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.state_messages: tuple | None = None  # the last state sent, to send again
         self.next_republish = 0.0
@@ -162,6 +129,7 @@ class SimNode(Node):
             self.state_timer = self.create_timer(min(0.01, self.lockstep.timeout_s / 10.0),
                                                  self.lockstep_timer_callback,
                                                  clock=self.wall_clock)
+        visualization_rate = value["visualization_rate_hz"]
         self.shape_timer = (self.create_timer(1.0 / visualization_rate, self.publish_shape)
                             if visualization_rate > 0.0 else None)
         self.diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
@@ -169,14 +137,25 @@ class SimNode(Node):
         self.publish_shape()
         tip = self.sim.state.position
         self.get_logger().info(
-            f"simulating '{robot.description.name}' at {rate:g} Hz, tip at "
-            f"({tip[0]:.4f}, {tip[1]:.4f}, {tip[2]:.4f}) m, noise {noise}"
+            f"simulating '{self.sim.robot.description.name}' at {rate:g} Hz, tip at "
+            f"({tip[0]:.4f}, {tip[1]:.4f}, {tip[2]:.4f}) m, noise {self.sim.noise}"
             + ("" if self.lockstep is None else ", lockstep"))
 
-    def parameter_values(self) -> dict:
-        """Every parameter's value by name."""
-        return {name: parameter.value
-                for name, parameter in self.get_parameters_by_prefix("").items()}
+    @staticmethod
+    def simulated_robot(value: dict) -> SimulatedRobot:
+        """The robot, its step limits and its sensor noise, from the checked parameters."""
+        noise = SensorNoise(rotation=value["rotation_noise_std"],
+                            extension=value["extension_noise_std"],
+                            tracking=value["tracking_noise_std"])
+        limits = StepLimits(**{setting.name: value[setting.name] for setting in STEP_LIMITS})
+        try:
+            robot = load_robot(value["robot_file"] or None)
+        except (RobotDescriptionError, OSError) as error:
+            raise ParameterError(f"robot_file: {error}") from None
+        try:
+            return SimulatedRobot(robot, limits, noise, value["initial_joints"])
+        except (InvalidJointsError, RuntimeError) as error:
+            raise ParameterError(f"initial_joints: {error}") from None
 
     # Commands --------------------------------------------------------------------------------
 

@@ -19,15 +19,15 @@ import math
 
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
 from ctr_core import trajectories
-from ctr_core.parameters import ParameterError, boolean, choice, integer, real, vector
-from ctr_ros_util import create_counted_publisher, run_node
+from ctr_core.parameters import ParameterError
+from ctr_core.settings import Schema, Setting
+from ctr_ros_util import create_counted_publisher, declare_settings, run_node
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -36,51 +36,52 @@ GOAL_HISTORY = 1000  # goals kept for late transient-local subscribers: 200 s at
 RESEND_S = 0.1  # how often the first goals go again while the clock stands (wall s)
 
 
+PARAMETERS = Schema(
+    "ctr_trajectory_node",
+    Setting("path", trajectories.PathKind.CIRCLE.value, "the path", kind="choice",
+            choices=tuple(kind.value for kind in trajectories.PathKind)),
+    Setting("center", trajectories.DEFAULT_CIRCLE_CENTER, "circle centre [x, y, z] (m)",
+            kind="vector", size=3),
+    Setting("radius", trajectories.DEFAULT_CIRCLE_RADIUS, "circle radius", "m", 0.0,
+            strict=True),
+    Setting("normal", trajectories.DEFAULT_CIRCLE_NORMAL, "circle plane normal [x, y, z]",
+            kind="vector", size=3),
+    Setting("start", trajectories.DEFAULT_LINE_START, "line start [x, y, z] (m)",
+            kind="vector", size=3),
+    Setting("end", trajectories.DEFAULT_LINE_END, "line end [x, y, z] (m)", kind="vector",
+            size=3),
+    Setting("n_points", trajectories.DEFAULT_POINTS, "goals on a circle or line",
+            kind="integer", minimum=2),
+    Setting("waypoints_file", "", "CSV of x,y,z rows (m) for path waypoints", kind="text"),
+    Setting("period_s", 0.2, "time per goal; 20 steps of a 100 Hz controller, as the paper's "
+            "20 steps per goal", "s", 0.0, strict=True),
+    Setting("loop", True, "start over after the last goal; false: hold the last goal",
+            kind="boolean"),
+    Setting("lead_s", 1.0, "how long before it is due each goal is sent (at least one "
+            "period)", "s", 0.0),
+    Setting("frame_id", "ctr_base", "frame of the goals (the robot base)", kind="text"),
+)
+
+
 class TrajectoryNode(Node):
     """Publishes the goals of one path, one every ``period_s``."""
 
     def __init__(self) -> None:
         super().__init__("ctr_trajectory_node")
-        declarations = (
-            ("path", "circle", "circle | line | waypoints"),
-            ("center", list(trajectories.DEFAULT_CIRCLE_CENTER), "circle centre [x, y, z] (m)"),
-            ("radius", trajectories.DEFAULT_CIRCLE_RADIUS, "circle radius (m)"),
-            ("normal", list(trajectories.DEFAULT_CIRCLE_NORMAL), "circle plane normal [x, y, z]"),
-            ("start", list(trajectories.DEFAULT_LINE_START), "line start [x, y, z] (m)"),
-            ("end", list(trajectories.DEFAULT_LINE_END), "line end [x, y, z] (m)"),
-            ("n_points", trajectories.DEFAULT_POINTS, "goals on a circle or line"),
-            ("waypoints_file", "", "CSV of x,y,z rows (m) for path waypoints"),
-            ("period_s", 0.2, "time per goal (s); default 20 steps of a 100 Hz controller"),
-            ("loop", True, "start over after the last goal; false: hold the last goal"),
-            ("lead_s", 1.0, "how long before it is due each goal is sent (s; at least one "
-             "period)"),
-            ("frame_id", "ctr_base", "frame of the goals (the robot base)"),
-        )
-        for name, default, description in declarations:
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True, dynamic_typing=True))
-        value = {name: parameter.value
-                 for name, parameter in self.get_parameters_by_prefix("").items()}
-        kind = choice("path", value["path"], [kind.value for kind in trajectories.PathKind])
-        period = real("period_s", value["period_s"], 0.0, strict=True)
-        self.loop = boolean("loop", value["loop"])
-        self.frame_id = str(value["frame_id"]) or "ctr_base"
+        value = declare_settings(self, PARAMETERS)
+        period = value["period_s"]
+        self.loop = value["loop"]
+        self.frame_id = value["frame_id"] or "ctr_base"
         try:
             self.points = trajectories.make_path(
-                kind,
-                center=vector("center", value["center"], 3),
-                radius=real("radius", value["radius"], 0.0, strict=True),
-                normal=vector("normal", value["normal"], 3),
-                start=vector("start", value["start"], 3),
-                end=vector("end", value["end"], 3),
-                n_points=integer("n_points", value["n_points"], 2),
-                waypoints_file=str(value["waypoints_file"]) or None,
-            )
+                value["path"], center=value["center"], radius=value["radius"],
+                normal=value["normal"], start=value["start"], end=value["end"],
+                n_points=value["n_points"], waypoints_file=value["waypoints_file"] or None)
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self.period_ns = int(round(period * 1e9))
         # Goals sent ahead: those due within lead_s, and at least the next one.
-        self.ahead = max(1, math.ceil(real("lead_s", value["lead_s"], 0.0) / period - 1e-9))
+        self.ahead = max(1, math.ceil(value["lead_s"] / period - 1e-9))
         self.sent = 0  # goals sent so far; goal i is due at start + i period
         self.start_ns: int | None = None
         # Latched, the stream so far: a transient-local subscriber that starts late (a
@@ -98,7 +99,7 @@ class TrajectoryNode(Node):
         # On sim time the clock reads zero until /clock has come: wait for it on wall time.
         self.start_timer = self.create_timer(CLOCK_POLL_S, self.start_callback,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.description = (f"{kind} path of {len(self.points)} goals, {period:g} s each"
+        self.description = (f"{value['path']} path of {len(self.points)} goals, {period:g} s each"
                             f"{', looping' if self.loop else ''}")
         self.start_callback()
 
