@@ -10,6 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ctr_core
+from ctr_core.evaluation import run_episodes
 from ctr_core.goal_sampling import NearGoals, wrap
 from ctr_core.curriculum import GoalTolerance
 from ctr_core.env import CTRReachEnv, SensorNoise
@@ -346,3 +347,50 @@ def test_substeps_apply_the_increment_repeatedly() -> None:
                                                      0, 0], atol=1e-12)
     with pytest.raises(ValueError, match="substeps"):
         CTRReachEnv(substeps=0)
+
+
+def test_a_seed_gives_the_same_goals_and_starts_for_every_policy_and_noise() -> None:
+    # Goals and starts come from one stream, sensor noise from another: paired evaluations.
+    def episodes(noise, act) -> tuple[list, list]:
+        env = gym.make(ctr_core.ENV_ID, max_episode_steps=4, noise=noise, resample_start=True,
+                       substeps=1)
+        goals, starts = [], []
+
+        def record(episode: int, observation, info: dict, done: bool) -> None:
+            if len(goals) == episode:
+                goals.append(env.unwrapped.goal.copy())
+
+        original_reset = env.unwrapped.reset
+
+        def reset(**kwargs):
+            result = original_reset(**kwargs)
+            starts.append(env.unwrapped.joints)
+            return result
+
+        env.unwrapped.reset = reset
+        summary = run_episodes(env, act, 5, seed=7, on_step=record)
+        assert summary["protocol"] == "random starts"
+        return goals, starts
+
+    rng = np.random.default_rng(0)
+    runs = [episodes(None, lambda observation: np.zeros(6)),
+            episodes("paper", lambda observation: np.zeros(6)),
+            episodes("paper", lambda observation: rng.uniform(-1, 1, 6))]
+    for goals, starts in runs[1:]:
+        np.testing.assert_array_equal(goals, runs[0][0])
+        np.testing.assert_array_equal(starts[1:], runs[0][1][1:])  # the first: full extension
+
+
+def test_success_is_judged_on_the_true_tip_and_on_the_measured_one_beside_it() -> None:
+    def rates(noise) -> tuple[float, float]:
+        env = gym.make(ctr_core.ENV_ID, max_episode_steps=2, noise=noise, curriculum="constant",
+                       final_tolerance=0.15, substeps=1)
+        summary = run_episodes(env, lambda observation: np.zeros(6), 40, seed=1)
+        assert summary["protocol"] == "continuing starts"
+        return summary["success_rate"], summary["measured_success_rate"]
+
+    # 10 cm of tracking noise against a 15 cm tolerance: the two judgements differ, and the
+    # true one is that of the same episodes without noise (the same goals).
+    true_rate, measured_rate = rates({"tracking": 0.1})
+    assert true_rate != measured_rate and 0.0 < true_rate < 1.0
+    assert rates(None) == (true_rate, true_rate)

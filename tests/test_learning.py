@@ -60,7 +60,7 @@ def test_training_writes_model_summary_eval_and_checkpoint(smoke_run: Path) -> N
     assert summary["steps"] == 600 and summary["wall_s"] > 0 and summary["steps_per_s"] > 0
     assert (smoke_run / "model.zip").is_file()
     rows = (smoke_run / "eval.csv").read_text().strip().splitlines()
-    assert rows[0].startswith("step,episodes,mean_error_mm,") and len(rows) == 3
+    assert rows[0].startswith("step,protocol,episodes,mean_error_mm,") and len(rows) == 3
     assert (smoke_run / "checkpoints" / "replay_buffer.pkl").is_file()
     assert json.loads((smoke_run / "checkpoints" / "meta.json").read_text())["steps"] == 600
     assert list((smoke_run / "logs").glob("events.out.tfevents.*"))
@@ -733,7 +733,7 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
     assert evaluate.main(["--policy", str(policy), "--episodes", "3", "--seed", "1",
                           "--action-scale", "0.5", "--json", str(halved)]) == 0
     runtime = PolicyRuntime.load(policy)
-    env = gym.make(ctr_core.ENV_ID, **runtime.env_kwargs())
+    env = gym.make(ctr_core.ENV_ID, resample_start=True, **runtime.env_kwargs())
     expected = run_episodes(env, lambda o: 0.5 * runtime.act(o), 3, 1)
     figures = json.loads(halved.read_text())
     assert figures["action_scale"] == 0.5
@@ -759,7 +759,8 @@ def test_evaluate_judges_success_at_the_goal_tolerance_it_is_given(smoke_run: Pa
     assert figures["goal_tolerance_mm"] == pytest.approx(500.0)
     # The env judges and shows 0.5 m: the same figures as running it there by hand.
     runtime = PolicyRuntime.load(policy)
-    env = gym.make(ctr_core.ENV_ID, **{**runtime.env_kwargs(), "final_tolerance": 0.5})
+    env = gym.make(ctr_core.ENV_ID, resample_start=True,
+                   **{**runtime.env_kwargs(), "final_tolerance": 0.5})
     expected = run_episodes(env, runtime.act, 3, 1)
     assert figures["success_rate"] == expected["success_rate"]
     assert figures["mean_error_mm"] == pytest.approx(expected["mean_error_mm"], rel=1e-12)

@@ -356,6 +356,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
     runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
                                  goal_distance_limit=goal_distance_limit)
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=150, robot=robot, noise=noise,
+                   resample_start=True,
                    **runtime.env_kwargs())
     recorder = EpisodeRows(env.unwrapped, runtime, far_mm, model, np.random.default_rng(seed),
                            restart_robot=robot if restart_far else None)

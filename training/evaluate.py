@@ -3,9 +3,13 @@
     .venv/bin/python training/evaluate.py --policy ego_decay \
         --episodes 1000 --seed 0 [--noise paper] [--json FILE]
 
-Each episode: start where the previous one ended (uniformly sampled valid joints with
-``--resample-start``), a goal from uniformly sampled valid joints, the deterministic actor for
-up to 150 steps or until the tip is within the policy's goal tolerance (1 mm).
+Table II's protocol, as the paper: each episode starts from uniformly sampled valid joints
+(``--continuing-starts``: where the previous one ended, labelled so), with a goal from
+uniformly sampled valid joints, and runs the deterministic actor for up to 150 steps or until
+the measured tip is within the policy's goal tolerance (1 mm). Goals and starts come from one
+random stream of ``--seed`` and the sensor noise from another, so every policy and noise
+setting gets the same goals. Error and ``success_rate`` are on the true tip;
+``measured_success_rate`` is on the measured one (the same without noise).
 
 ``--controller jacobian`` runs the model-based baseline (``ctr_core.baseline``, damped least
 squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) on the same
@@ -34,8 +38,8 @@ import gymnasium as gym
 import numpy as np
 
 import ctr_core
-from ctr_core.evaluation import run_episodes
-from ctr_core.parameters import real, real_option
+from ctr_core.evaluation import run_episodes, true_success
+from ctr_core.parameters import real_option
 from ctr_core.settings import POLICY_RUNTIME
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
@@ -89,7 +93,7 @@ def add_action_scale_option(parser: argparse.ArgumentParser) -> None:
 
 
 def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
-             resample_start: bool = False, max_episode_steps: int = 150,
+             resample_start: bool = True, max_episode_steps: int = 150,
              controller: str = "policy", goal_distance_limit: float | None = None,
              action_scale: float = 1.0, goal_tolerance: float | None = None) -> dict:
     """Table II figures of ``policy`` (or of the jacobian baseline) on ``episodes`` episodes.
@@ -102,7 +106,7 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     :param goal_tolerance: success tolerance (m); None: the policy's own (the baseline: 1 mm)
     """
     if goal_tolerance is not None:  # checked before anything is loaded
-        goal_tolerance = real("goal_tolerance", goal_tolerance, 0.0, strict=True)
+        goal_tolerance = POLICY_RUNTIME["goal_tolerance"].check(goal_tolerance)
     robot = ctr_core.load_robot()
     if policy is not None:
         runtime = PolicyRuntime.load(policy, robot_digest=robot.description.digest(),
@@ -126,7 +130,7 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
 
     def record_end(episode: int, observation, info: dict, done: bool) -> None:
         if done:
-            ends.append((info["error"] * 1e3, info["is_success"]))
+            ends.append((info["error"] * 1e3, true_success(info)))
 
     summary = run_episodes(env, act, episodes, seed, on_step=record_end)
     errors_mm, successes = (np.array(column) for column in zip(*ends))
@@ -176,8 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none")
-    parser.add_argument("--resample-start", action="store_true",
-                        help="start each episode from uniformly sampled joints")
+    parser.add_argument("--continuing-starts", action="store_true",
+                        help="start each episode where the previous one ended (not Table "
+                             "II's protocol: its episodes start from sampled joints)")
     add_goal_distance_limit_option(parser)
     add_action_scale_option(parser)
     parser.add_argument("--goal-tolerance", type=real_option("M", 0.0, strict=True),
@@ -193,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--action-scale scales the policy's actions, not the baseline's")
     try:
         summary = evaluate(args.policy, args.episodes, args.seed,
-                           None if args.noise == "none" else args.noise, args.resample_start,
+                           None if args.noise == "none" else args.noise,
+                           resample_start=not args.continuing_starts,
                            controller=args.controller,
                            goal_distance_limit=args.goal_distance_limit,
                            action_scale=args.action_scale,
@@ -203,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"mean_error_mm {summary['mean_error_mm']:.3f}  error_var_mm2 "
           f"{summary['error_var_mm2']:.3f}  success_rate {summary['success_rate']:.3f}  "
-          f"episodes {summary['episodes']}")
+          f"measured_success_rate {summary['measured_success_rate']:.3f}  "
+          f"episodes {summary['episodes']}  ({summary['protocol']})")
     failures = summary["failures"]
     print("failed, by final error (mm): " + ", ".join(
         f"{label}: {count}" for label, count in zip(failures["bands_mm"], failures["counts"])))

@@ -15,7 +15,7 @@ from ctr_core.observation import MEASUREMENT_OFFSET, make_observation
 from ctr_core.reward import sparse_reward
 from ctr_core.robot import ForwardResult, Robot, load_robot
 from ctr_core.settings import ENV
-from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
+from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits, random_streams
 
 __all__ = ["CTRReachEnv", "SensorNoise"]
 
@@ -62,6 +62,11 @@ class CTRReachEnv(gym.Env):
     Full extension at the first (and every seeded) reset; later episodes start where the robot
     is, unless ``resample_start`` (uniformly sampled valid joints). ``reset(options=...)``
     accepts ``{"joints": q}`` and ``{"goal": xyz}``.
+
+    ## Random Streams
+    A seed gives two streams: ``np_random`` draws the goals and starts, ``noise_random`` the
+    sensor noise, so the same seed gives the same goals (and sampled starts) with or without
+    noise and for every policy.
 
     ## Episode End
     Terminated when the achieved goal is within the tolerance; truncated by the
@@ -135,6 +140,7 @@ class CTRReachEnv(gym.Env):
         })
         self._sim: SimulatedRobot | None = None
         self._measurement: tuple[np.ndarray, np.ndarray] | None = None  # the last (joints, tip)
+        self.noise_random: np.random.Generator | None = None  # see _split_streams
         self.goal = np.zeros(3)
         self.goal_joints = np.zeros(6)
 
@@ -198,6 +204,13 @@ class CTRReachEnv(gym.Env):
             raise RuntimeError("call reset() first")
         return self._sim.state
 
+    def _split_streams(self, seed: int | None) -> None:
+        """Two random streams from one seed (:func:`ctr_core.simulation.random_streams`):
+        ``np_random`` for goals and starts, ``noise_random`` for the sensor noise. The same
+        seed then gives the same goals and starts whatever the noise, and however many noise
+        draws a policy's episodes took. Unseeded, both come from fresh entropy."""
+        self.np_random, self.noise_random = random_streams(seed)
+
     def _sample_goal(self) -> None:
         result = self.robot.sample_tip(self.np_random)
         self.goal_joints = result.joints.copy()
@@ -207,7 +220,7 @@ class CTRReachEnv(gym.Env):
         """The observation of a new measurement (``measure``), else of the last one."""
         self._require_state()
         if measure or self._measurement is None:
-            self._measurement = self._sim.measure(self.np_random)
+            self._measurement = self._sim.measure(self.noise_random)
         joints, tip = self._measurement
         achieved, offset = tip, None
         if self.reward_on_true_tip:
@@ -239,6 +252,8 @@ class CTRReachEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if seed is not None or self.noise_random is None:
+            self._split_streams(seed)
         options = dict(options or {})
         unknown = set(options) - {"joints", "goal"}
         if unknown:

@@ -17,21 +17,33 @@ Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 StepObserver = Callable[[int, dict[str, np.ndarray], dict[str, Any], bool], None]
 
 
+# The start protocols of the reaching evaluation, named in every summary.
+RANDOM_STARTS = "random starts"  # Table II as the paper: each episode from sampled joints
+CONTINUING_STARTS = "continuing starts"  # each episode where the previous one ended
+
+
+def true_success(info: dict[str, Any]) -> bool:
+    """Whether the true tip is within the tolerance (under noise an episode ends on the
+    measured tip, which the robot sees)."""
+    return bool(info["error"] <= info["goal_tolerance"])
+
+
 def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
                  on_step: StepObserver | None = None) -> dict[str, float]:
-    """Roll out ``act(observation) -> action`` for whole episodes (until success or the time
-    limit) and summarise the final true errors (m) and the success rate.
+    """Roll out ``act(observation) -> action`` for whole episodes (until success on the
+    measured tip, or the time limit) and summarise the final true errors (m), the success
+    rate on the true tip (``success_rate``) and on the measured one (``measured_success_rate``:
+    the same without noise), and the start protocol (the env's ``resample_start``).
 
     :param env: a ``CTRReach-v0`` env with its TimeLimit wrapper
     :param act: deterministic policy on the observation dict
     :param episodes: number of episodes
-    :param seed: seed of the first reset (goals and noise)
+    :param seed: seed of the first reset: goals and starts from one stream, noise from another
+        (the env's), so every policy and noise setting gets the same goals
     :param on_step: called after every step with the episode index, the new observation, the
         step's info and whether the episode ended; the env still holds that state
     """
-    errors = []
-    successes = []
-    steps = []
+    errors, successes, measured_successes, steps = [], [], [], []
     observation, info = env.reset(seed=seed)
     for episode in range(episodes):
         if episode > 0:
@@ -44,15 +56,18 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
             if done:
                 break
         errors.append(info["error"])
-        successes.append(info["is_success"])
+        successes.append(true_success(info))
+        measured_successes.append(info["measured_error"] <= info["goal_tolerance"])
         steps.append(step)
     errors_mm = np.array(errors) * 1e3
     return {
+        "protocol": RANDOM_STARTS if env.unwrapped.resample_start else CONTINUING_STARTS,
         "episodes": int(episodes),
         "mean_error_mm": float(errors_mm.mean()),
         "error_var_mm2": float(errors_mm.var()),
         "median_error_mm": float(np.median(errors_mm)),
         "success_rate": float(np.mean(successes)),
+        "measured_success_rate": float(np.mean(measured_successes)),
         "mean_episode_steps": float(np.mean(steps)),
     }
 

@@ -18,6 +18,14 @@ from ctr_core.robot import N_JOINTS, ForwardResult, InvalidJointsError, Robot
 from ctr_core.settings import SENSOR_NOISE, STEP_LIMITS
 
 
+def random_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:
+    """The two random streams of a seed: (goals and starts, sensor noise), from
+    ``SeedSequence(seed).spawn(2)``. The env and the sim node draw the noise of a seed alike, so
+    that the ROS loop and the offline evaluation see the same noise; None: fresh entropy."""
+    tasks, noise = np.random.SeedSequence(seed).spawn(2)
+    return np.random.Generator(np.random.PCG64(tasks)), np.random.Generator(np.random.PCG64(noise))
+
+
 @dataclass(frozen=True)
 class SensorNoise:
     """Zero-mean Gaussian measurement noise (standard deviations, SI units); 0 disables each.

@@ -43,7 +43,7 @@ from ctr_core.kernels import warm_up_announced
 from ctr_core.lockstep import Answer, LockstepClock
 from ctr_core.parameters import ParameterError
 from ctr_core.settings import SENSOR_NOISE, STEP_LIMITS, Schema, Setting
-from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits
+from ctr_core.simulation import SensorNoise, SimulatedRobot, StepLimits, random_streams
 from ctr_interfaces.msg import JointDelta
 from ctr_interfaces.srv import Reset
 from ctr_ros_util import create_counted_publisher, declare_settings, run_node
@@ -99,7 +99,8 @@ class SimNode(Node):
         self.sim = self.simulated_robot(value)
         self.initial_joints = value["initial_joints"]
         warm_up_announced(self.sim.robot, self.get_logger().info)
-        self.rng = np.random.default_rng(value["seed"])
+        # The noise stream of the seed, as the env draws it (the ROS loop is the offline one).
+        self.rng = random_streams(value["seed"])[1]
         self.lockstep: LockstepClock | None = None
         if value["lockstep"]:
             self.lockstep = LockstepClock(1.0 / rate, value["lockstep_timeout_s"],
