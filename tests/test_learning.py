@@ -724,6 +724,20 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
         assert sum(failures["counts"]) == round(3 * (1.0 - figures["success_rate"]))
         assert (sum(failures["mean_error_share_mm"]) + failures["succeeded_mean_error_share_mm"]
                 == pytest.approx(figures["mean_error_mm"]))
+        # Provenance: the code's commit, the evaluation seed, the actor and its training.
+        provenance = figures["provenance"]
+        assert provenance["eval_seed"] == 1 and len(provenance["commit"]) == 40
+        assert isinstance(provenance["dirty"], bool)
+        if controller == "policy":
+            from ctr_core.provenance import canonical_sha256, file_sha256
+
+            metadata = json.loads((policy / "policy.json").read_text())
+            assert provenance["actor_sha256"] == file_sha256(policy / "actor.safetensors")
+            assert provenance["train_config_sha256"] == canonical_sha256(
+                metadata["source"]["config"])
+            assert provenance["train_seed"] == SMOKE_CONFIG["seed"]
+        else:
+            assert "actor_sha256" not in provenance
     with pytest.raises(SystemExit):
         evaluate.main(["--episodes", "3"])  # the policy controller needs --policy
     # --action-scale multiplies the actor's actions (recorded), and only the actor's.

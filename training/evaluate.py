@@ -9,7 +9,10 @@ uniformly sampled valid joints, and runs the deterministic actor for up to 150 s
 the measured tip is within the policy's goal tolerance (1 mm). Goals and starts come from one
 random stream of ``--seed`` and the sensor noise from another, so every policy and noise
 setting gets the same goals. Error and ``success_rate`` are on the true tip;
-``measured_success_rate`` is on the measured one (the same without noise).
+``measured_success_rate`` is on the measured one (the same without noise). The JSON's
+``provenance`` gives the commit of the code (and whether it had uncommitted changes), the
+evaluation seed, and for a policy its actor's SHA-256 and its training config's hash, seed and
+commit.
 
 ``--controller jacobian`` runs the model-based baseline (``ctr_core.baseline``, damped least
 squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) on the same
@@ -40,6 +43,7 @@ import numpy as np
 import ctr_core
 from ctr_core.evaluation import run_episodes, true_success
 from ctr_core.parameters import real_option
+from ctr_core.provenance import code_state
 from ctr_core.settings import POLICY_RUNTIME
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
@@ -135,6 +139,8 @@ def evaluate(policy: Path | None, episodes: int, seed: int, noise: str | None,
     summary = run_episodes(env, act, episodes, seed, on_step=record_end)
     errors_mm, successes = (np.array(column) for column in zip(*ends))
     summary["failures"] = failure_bands(errors_mm, successes)
+    summary["provenance"] = {**code_state(), "eval_seed": seed,
+                             **({} if policy is None else runtime.provenance())}
     summary.update({"controller": controller,
                     "policy": None if policy is None else str(policy), "seed": seed,
                     "noise": noise, "action_scale": action_scale,

@@ -183,6 +183,7 @@ class PolicyRuntime:
         self.robot_digest = str(metadata["robot"]["digest"])
         self.goal_distance_limit = metadata.get("goal_distance_limit")
         self.name = str(metadata.get("name") or "policy")  # load() names it by its folder
+        self.folder: Path | None = None  # where load() found it
 
     @property
     def goal_distance_limit(self) -> float | None:
@@ -237,7 +238,8 @@ class PolicyRuntime:
             )
         if goal_distance_limit is not None:
             runtime.goal_distance_limit = goal_distance_limit or None
-        runtime.name = folder.resolve().name
+        runtime.folder = folder.resolve()
+        runtime.name = runtime.folder.name
         return runtime
 
     def _check_shapes(self, folder: Path) -> None:
@@ -266,6 +268,19 @@ class PolicyRuntime:
             "max_rotation_step": limits.max_rotation_step,
             "substeps": limits.substeps,
         }
+
+    def provenance(self) -> dict[str, Any]:
+        """The actor's hash and its training config's hash, seed and commit
+        (:func:`ctr_core.provenance.policy_provenance`); a runtime not loaded from a folder
+        has no actor file to hash.
+
+        :raises RuntimeError: not loaded from a folder
+        """
+        from ctr_core.provenance import policy_provenance
+
+        if self.folder is None:
+            raise RuntimeError("a runtime built in memory has no actor file to hash")
+        return policy_provenance(self.folder, self.metadata)
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """Deterministic normalised action(s) in [-1, 1] (leading batch axes allowed)."""
