@@ -58,6 +58,7 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_training_writes_model_summary_eval_and_checkpoint(smoke_run: Path) -> None:
     summary = json.loads((smoke_run / "summary.json").read_text())
     assert summary["steps"] == 600 and summary["wall_s"] > 0 and summary["steps_per_s"] > 0
+    assert summary["config_sha256"] == load_config(smoke_run / "config.yaml").sha256()
     assert (smoke_run / "model.zip").is_file()
     rows = (smoke_run / "eval.csv").read_text().strip().splitlines()
     assert rows[0].startswith("step,protocol,episodes,mean_error_mm,") and len(rows) == 3
@@ -162,6 +163,8 @@ def test_init_from_fine_tunes_from_the_source_networks_and_buffer(smoke_run: Pat
     exported = json.loads((tmp_path / "policy" / "policy.json").read_text())
     assert exported["source"]["init_from"] == origin
     assert load_config(out / "config.yaml").algo["learning_rate"] == 1.0e-4
+    assert exported["source"]["config_sha256"] == load_config(out / "config.yaml").sha256()
+    assert len(exported["source"]["git_commit"]) == 40
 
     # Networks of another shape, a buffer made under other noise, a source run of another
     # config, or both flags at once: a clear refusal and no run folder.
@@ -1090,3 +1093,33 @@ def test_set_noise_std_changes_what_sb3s_gaussian_noise_draws() -> None:
     draws = np.array([vectorised() for _ in range(4000)])  # (draws, envs, 6)
     np.testing.assert_allclose(draws[:, 0].std(axis=0), std, rtol=0.05)
     np.testing.assert_array_equal(draws[:, 1], 0.0)  # the noise-free env
+
+
+def test_a_config_states_what_differs_from_its_base(tmp_path: Path) -> None:
+    from config import ConfigError, resolve
+
+    (tmp_path / "parent.yaml").write_text(yaml.safe_dump(SMOKE_CONFIG))
+    (tmp_path / "child.yaml").write_text(
+        "base: parent\nenv.noise: paper\nalgo:\n  learning_rate: 1.0e-4\nseed: 9\n")
+    parent, child = load_config(tmp_path / "parent.yaml"), load_config(tmp_path / "child.yaml")
+    assert child.name == "child" and child.seed == 9  # the name is not inherited
+    assert child.env == {**parent.env, "noise": "paper"}
+    assert child.algo == {**parent.algo, "learning_rate": 1.0e-4}  # a section merges
+    assert (child.goal_sampling, child.eval) == (parent.goal_sampling, parent.eval)
+    # The hash is of the resolved settings: written out in full, the child hashes the same.
+    (tmp_path / "flat.yaml").write_text(yaml.safe_dump({**child.to_dict(), "name": "flat"}))
+    assert load_config(tmp_path / "flat.yaml").sha256() == child.sha256() != parent.sha256()
+    assert "base" not in resolve(tmp_path / "child.yaml")
+    # The shipped robust recipe's chain resolves to the settings it was trained with.
+    configs = ROOT / "training" / "configs"
+    near = load_config(configs / "ego_decay_robust_near.yaml")
+    assert near.env["noise"] == "paper" and near.env["reward_on_true_tip"] is True
+    assert near.goal_sampling["near_goal_fraction"] == 0.5
+    for text, message in (("base: missing\n", "cannot read"),
+                          ("base: loop\n", "circular base"),
+                          ("base: parent\nenvs.noise: paper\n", "dotted key"),
+                          ("base: parent\nenv.nosie: paper\n", r"unknown setting.*'nosie'"),
+                          ("base: 3\n", "base must be a config name")):
+        (tmp_path / "loop.yaml").write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            load_config(tmp_path / "loop.yaml")

@@ -1,4 +1,9 @@
-"""Training configuration: one YAML per Table II combination, validated on load."""
+"""Training configuration: one YAML per Table II combination, validated on load.
+
+A config may name a ``base:`` config (beside it) and state only what differs, as sections or
+dotted keys (``env.noise: paper``); :func:`resolve` applies the chain, :func:`load_config`
+validates the result, and :meth:`TrainingConfig.sha256` hashes it.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import yaml
 from ctr_core.goal_sampling import NEAR_GOALS
 from ctr_core.observation import InputScaling
 from ctr_core.parameters import ParameterError
+from ctr_core.provenance import canonical_sha256
 from ctr_core.settings import ENV
 
 # The authors' values (their public code and the paper) unless a config overrides them.
@@ -109,6 +115,13 @@ class TrainingConfig:
     def save(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
+    def sha256(self) -> str:
+        """SHA-256 of the resolved settings in canonical form, the name left out: two configs
+        that train the same way have the same hash, however they were written."""
+        settings = self.to_dict()
+        del settings["name"]
+        return canonical_sha256(settings)
+
 
 def _merge(defaults: dict[str, Any], given: Any, where: str) -> dict[str, Any]:
     if given is None:
@@ -131,6 +144,9 @@ TOP_LEVEL = {"name", "total_steps", "seed", "max_episode_steps", "checkpoint_eve
              "goal_sampling", "algo", "scaling", "eval", "fine_tunes"}
 
 
+SECTIONS = ("env", "goal_sampling", "algo", "scaling", "eval")
+
+
 def _read_mapping(path: Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text()) or {}
@@ -138,10 +154,51 @@ def _read_mapping(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read config: {error}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping")
-    unknown = sorted(set(data) - TOP_LEVEL)
+    return data
+
+
+def _base_path(base: Any, path: Path) -> Path:
+    """The file a ``base:`` names: a config name or path, beside the config that names it."""
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{path}: base must be a config name, got {base!r}")
+    candidate = path.parent / base
+    return candidate if candidate.suffix == ".yaml" else candidate.with_suffix(".yaml")
+
+
+def resolve(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A config's mapping with its ``base:`` chain applied: the base's settings, then this
+    file's, where a dotted key (``env.noise: paper``) or a section sets single keys. The name
+    is not inherited (it defaults to the file's stem).
+
+    :raises ConfigError: unreadable files, a missing or circular base, or an unknown key
+    """
+    path = Path(path)
+    if path.resolve() in _seen:
+        chain = " -> ".join(str(item) for item in (*_seen, path.resolve()))
+        raise ConfigError(f"{path}: circular base: {chain}")
+    data = _read_mapping(path)
+    resolved: dict[str, Any] = {}
+    if "base" in data:
+        resolved = resolve(_base_path(data.pop("base"), path), (*_seen, path.resolve()))
+        resolved.pop("name", None)
+    for key, value in data.items():
+        section, dot, field_name = key.partition(".")
+        if dot:
+            if section not in SECTIONS or not field_name or "." in field_name:
+                raise ConfigError(f"{path}: {key}: a dotted key is SECTION.KEY, with SECTION "
+                                  f"one of {list(SECTIONS)}")
+            resolved.setdefault(section, {})
+            if not isinstance(resolved[section], dict):
+                raise ConfigError(f"{path}: {section}: expected a mapping")
+            resolved[section][field_name] = value
+        elif key in SECTIONS and isinstance(value, dict) and isinstance(resolved.get(key), dict):
+            resolved[key] = {**resolved[key], **value}
+        else:
+            resolved[key] = value
+    unknown = sorted(set(resolved) - TOP_LEVEL)
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {unknown}")
-    return data
+    return resolved
 
 
 def _checked_section(schema, given: Any, where: str) -> dict[str, Any]:
@@ -163,7 +220,7 @@ def load_config(path: str | Path) -> TrainingConfig:
     :raises ConfigError: unreadable file, unknown key or bad value
     """
     path = Path(path)
-    data = _read_mapping(path)
+    data = resolve(path)
     scaling = _merge(InputScaling().to_dict(), data.get("scaling"), f"{path}: scaling")
     config = TrainingConfig(
         name=str(data.get("name", path.stem)),

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -43,14 +42,6 @@ def find_config(model_path: Path) -> Path:
         if (folder / "config.yaml").exists():
             return folder / "config.yaml"
     raise FileNotFoundError(f"no config.yaml next to {model_path}; pass --config")
-
-
-def git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 def load_model(model_path: Path, config):
@@ -162,7 +153,10 @@ def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], sc
     from ctr_core import load_robot
     from ctr_core.observation import POLICY_INPUT_SIZE
 
+    from ctr_core.provenance import code_state
+
     env = config.env
+    code = code_state()
     return policy_metadata(
         representation=env["representation"],
         scaling=scaling.to_dict(),
@@ -173,7 +167,8 @@ def run_policy_metadata(config, weights: list[tuple[np.ndarray, np.ndarray]], sc
         goal_tolerance=env["final_tolerance"],
         robot=load_robot(env.get("robot_file")),
         trained_noise=env.get("noise"),
-        source={**source, "config": config.to_dict(), "git_commit": git_commit()},
+        source={**source, "config": config.to_dict(), "config_sha256": config.sha256(),
+                "git_commit": code["commit"], "git_dirty": code["dirty"]},
         goal_distance_limit=goal_distance_limit,
     )
 

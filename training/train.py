@@ -345,6 +345,7 @@ def write_summary(model, config: TrainingConfig, out: Path, done_steps: int,
     steps = int(model.num_timesteps)
     summary = {
         "config": config.name,
+        "config_sha256": config.sha256(),
         "seed": config.seed,
         "steps": steps,
         "wall_s": round(wall_s, 1),
