@@ -3,14 +3,15 @@ one-line doc. The env constructor, the training config loader, the ROS nodes (th
 and ``ParameterDescriptor`` ranges) and ``ctr_stack.yaml`` all read them from here, so a
 default cannot differ between layers.
 
-| schema           | what it sets                                | read by                     |
-|------------------|---------------------------------------------|-----------------------------|
-| ``STEP_LIMITS``  | how far a joint command may move the robot  | env, sim node, controllers  |
-| ``SENSOR_NOISE`` | the simulated sensors' noise (the paper's)  | sim node, ``SensorNoise``   |
-| ``ENV``          | the training env (``STEP_LIMITS`` included) | ``CTRReachEnv``, configs    |
-| ``JACOBIAN``     | the damped least-squares baseline           | ``JacobianController``      |
-| ``POLICY_RUNTIME`` | how a trained actor is run                | ``PolicyRuntime``, node     |
+| schema             | what it sets                                | read by                    |
+|--------------------|---------------------------------------------|----------------------------|
+| ``STEP_LIMITS``    | how far a joint command may move the robot  | env, sim node, controllers |
+| ``SENSOR_NOISE``   | the simulated sensors' noise (the paper's)  | sim node, ``SensorNoise``  |
+| ``ENV``            | the training env (``STEP_LIMITS`` included) | ``CTRReachEnv``, configs   |
+| ``JACOBIAN``       | the damped least-squares baseline           | ``JacobianController``     |
+| ``POLICY_RUNTIME`` | how a trained actor is run                  | ``PolicyRuntime``, node    |
 
+``python -m ctr_core.settings`` prints them as the Markdown of ``docs/settings.md``.
 Units are SI (m, rad, s) throughout.
 """
 
@@ -27,7 +28,7 @@ from ctr_core.joints import Representation
 from ctr_core.parameters import ParameterError, boolean, choice, integer, real, vector
 
 __all__ = ["Setting", "Schema", "STEP_LIMITS", "SENSOR_NOISE", "ENV", "JACOBIAN",
-           "POLICY_RUNTIME", "ParameterError"]
+           "POLICY_RUNTIME", "ParameterError", "markdown"]
 
 KINDS = ("real", "integer", "boolean", "choice", "text", "vector", "optional_real", "noise")
 
@@ -130,7 +131,9 @@ def _checked_noise(name: str, value: Any) -> Any:
             raise ParameterError(f"{name}: unknown noise field(s) {unknown}; known: "
                                  f"{sorted(fields)}")
         return {key: SENSOR_NOISE[f"{key}_noise_std"].check(std) for key, std in value.items()}
-    if type(value).__name__ == "SensorNoise":  # an instance (ctr_core.simulation imports us)
+    from ctr_core.simulation import SensorNoise  # here: ctr_core.simulation imports this
+
+    if isinstance(value, SensorNoise):
         return value
     raise ParameterError(f"{name} must be none, paper or a mapping of stds, got {value!r}")
 
@@ -181,10 +184,6 @@ class Schema:
         merged = self.defaults()
         merged.update(values)
         return {name: self._settings[name].check(value) for name, value in merged.items()}
-
-    def subset(self, names: Iterable[str]) -> dict[str, Any]:
-        """The defaults of some of the settings, by name (for a layer that has only those)."""
-        return {name: self._settings[name].default for name in names}
 
 
 STEP_LIMITS = Schema(
