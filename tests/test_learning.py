@@ -1123,3 +1123,60 @@ def test_a_config_states_what_differs_from_its_base(tmp_path: Path) -> None:
         (tmp_path / "loop.yaml").write_text(text)
         with pytest.raises(ConfigError, match=message):
             load_config(tmp_path / "loop.yaml")
+
+
+def test_evaluate_records_a_row_with_provenance(smoke_run: Path, tmp_path: Path) -> None:
+    import evaluate
+    from runs import COLUMNS, read_rows
+
+    policy = tmp_path / "policy"
+    export(smoke_run / "model.zip", policy)
+    runs = tmp_path / "runs.csv"
+    for noise in ("none", "paper"):
+        assert evaluate.main(["--policy", str(policy), "--episodes", "2", "--seed", "4",
+                              "--noise", noise, "--record", str(runs), "--experiment", "smoke",
+                              "--stage", "report"]) == 0
+    rows = read_rows(runs)
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 2
+    row = rows[1]
+    assert (row["experiment"], row["trial"], row["stage"], row["noise"], row["eval_seed"],
+            row["episodes"], row["protocol"]) == ("smoke", str(policy), "report", "paper", "4",
+                                                  "2", "random starts")
+    from ctr_core.provenance import file_sha256
+
+    assert row["actor_sha256"] == file_sha256(policy / "actor.safetensors")
+    assert row["train_seed"] == str(SMOKE_CONFIG["seed"]) and len(row["commit"]) == 40
+    assert float(row["measured_success_rate"]) >= 0.0 and row["steps_per_s"] == ""
+    with pytest.raises(SystemExit):  # a row has no column for a diagnostic's scale
+        evaluate.main(["--policy", str(policy), "--episodes", "2", "--record", str(runs),
+                       "--action-scale", "0.5"])
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    assert evaluate.main(["--policy", str(policy), "--episodes", "1", "--record",
+                          str(other)]) == 2
+    assert other.read_text() == "a,b\n1,2\n"  # untouched
+
+
+def test_the_shipped_policies_still_give_their_committed_regression_rows() -> None:
+    """Each shipped policy, re-evaluated on the episodes of its committed row (experiment
+    ``shipped``, stage ``regression``), gives that row's figures: the same actor (hash) and
+    the same successes; the mean error to 1e-9 mm (the kernels are compiled per machine)."""
+    import evaluate
+    from runs import read_rows
+
+    from ctr_core.runtime import shipped_policy_names
+
+    rows = [row for row in read_rows() if (row["experiment"], row["stage"]) ==
+            ("shipped", "regression")]
+    assert {row["trial"] for row in rows} == set(shipped_policy_names())
+    for row in rows:
+        runtime = PolicyRuntime.load(row["policy"])
+        assert runtime.provenance()["actor_sha256"] == row["actor_sha256"], (
+            f"{row['policy']} changed: record its rows again (evaluate.py --record)")
+        summary = evaluate.evaluate(row["policy"], int(row["episodes"]), int(row["eval_seed"]),
+                                    None if row["noise"] == "none" else row["noise"],
+                                    resample_start=row["protocol"] == "random starts")
+        assert (summary["protocol"], summary["success_rate"], summary["measured_success_rate"]
+                ) == (row["protocol"], float(row["success_rate"]),
+                      float(row["measured_success_rate"])), row
+        assert summary["mean_error_mm"] == pytest.approx(float(row["mean_error_mm"]), abs=1e-9)

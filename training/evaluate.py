@@ -12,7 +12,9 @@ setting gets the same goals. Error and ``success_rate`` are on the true tip;
 ``measured_success_rate`` is on the measured one (the same without noise). The JSON's
 ``provenance`` gives the commit of the code (and whether it had uncommitted changes), the
 evaluation seed, and for a policy its actor's SHA-256 and its training config's hash, seed and
-commit.
+commit. ``--record`` appends the figures and provenance as a row to
+``training/results/runs.csv`` (``runs.py``), labelled ``--experiment``, ``--trial`` and
+``--stage``.
 
 ``--controller jacobian`` runs the model-based baseline (``ctr_core.baseline``, damped least
 squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) on the same
@@ -35,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -44,9 +47,10 @@ import ctr_core
 from ctr_core.evaluation import run_episodes, true_success
 from ctr_core.parameters import real_option
 from ctr_core.provenance import code_state
-from ctr_core.settings import POLICY_RUNTIME
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
+from ctr_core.settings import POLICY_RUNTIME
+from runs import RUNS_FILE, RunsFileError, append_row, check_file, evaluation_row
 
 # An episode that ends this far off (mm) is far off, here and in diagnose.py.
 FAR_OFF_MM = 15.0
@@ -195,13 +199,30 @@ def main(argv: list[str] | None = None) -> int:
                         metavar="M",
                         help="judge success at M metres (default: the policy's tolerance)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
+    parser.add_argument("--record", type=Path, nargs="?", const=RUNS_FILE, metavar="CSV",
+                        help="append the figures as a row with provenance to CSV (default: "
+                             "training/results/runs.csv)")
+    parser.add_argument("--experiment", default="manual", help="the row's experiment")
+    parser.add_argument("--trial", help="the row's trial (default: the policy)")
+    parser.add_argument("--stage", default="evaluate", help="the row's stage")
     args = parser.parse_args(argv)
+    if args.record and (args.action_scale != 1.0 or args.goal_distance_limit is not None
+                        or args.goal_tolerance is not None):
+        parser.error("--record: a row has no column for --action-scale, "
+                     "--goal-distance-limit or --goal-tolerance")
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     if args.controller == "policy" and args.policy is None:
         parser.error("--policy is required with --controller policy")
     if args.action_scale != 1.0 and args.controller != "policy":
         parser.error("--action-scale scales the policy's actions, not the baseline's")
+    if args.record:
+        try:  # before the episodes run
+            check_file(args.record)
+        except RunsFileError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+    started = time.monotonic()
     try:
         summary = evaluate(args.policy, args.episodes, args.seed,
                            None if args.noise == "none" else args.noise,
@@ -223,6 +244,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    if args.record:
+        trial = args.trial or (args.policy if args.controller == "policy" else "jacobian")
+        append_row(evaluation_row(summary, args.experiment, trial, args.stage,
+                                  time.monotonic() - started), args.record)
+        print(f"row appended to {args.record}")
     return 0
 
 

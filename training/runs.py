@@ -1,0 +1,83 @@
+"""Result rows with provenance: ``training/results/runs.csv``, one row per (experiment, trial,
+stage, evaluation), appended as each evaluation finishes.
+
+A row says what was measured (``episodes``, ``noise``, ``protocol``, the figures), on what
+(``actor_sha256``, ``config_sha256``, ``train_seed``), by which code (``commit``, ``dirty``),
+and on which episodes (``eval_seed``). Pages and plots are generated from the rows.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+RUNS_FILE = Path(__file__).resolve().parent / "results" / "runs.csv"
+COLUMNS = ("experiment", "trial", "stage", "policy", "commit", "dirty", "config_sha256",
+           "actor_sha256", "train_seed", "eval_seed", "episodes", "noise", "protocol",
+           "mean_error_mm", "variance_mm2", "median_error_mm", "success_rate",
+           "measured_success_rate", "wall_s", "steps_per_s")
+
+
+class RunsFileError(ValueError):
+    """A runs file whose header is not :data:`COLUMNS`."""
+
+
+def evaluation_row(summary: dict[str, Any], experiment: str, trial: str, stage: str,
+                   wall_s: float) -> dict[str, Any]:
+    """The row of an ``evaluate.py`` summary (its figures and ``provenance``)."""
+    provenance = summary["provenance"]
+    return {
+        "experiment": experiment, "trial": trial, "stage": stage,
+        "policy": summary["policy"] if summary["controller"] == "policy" else "jacobian",
+        "commit": provenance["commit"], "dirty": provenance["dirty"],
+        "config_sha256": provenance.get("train_config_sha256"),
+        "actor_sha256": provenance.get("actor_sha256"),
+        "train_seed": provenance.get("train_seed"), "eval_seed": provenance["eval_seed"],
+        "episodes": summary["episodes"], "noise": summary["noise"] or "none",
+        "protocol": summary["protocol"],
+        "mean_error_mm": summary["mean_error_mm"], "variance_mm2": summary["error_var_mm2"],
+        "median_error_mm": summary["median_error_mm"], "success_rate": summary["success_rate"],
+        "measured_success_rate": summary["measured_success_rate"],
+        "wall_s": round(wall_s, 1), "steps_per_s": None,
+    }
+
+
+def check_file(path: Path) -> bool:
+    """Whether ``path`` is new (or empty); an existing one must have the header of
+    :data:`COLUMNS`.
+
+    :raises RunsFileError: another header
+    """
+    if not path.exists() or path.stat().st_size == 0:
+        return True
+    with open(path, newline="") as stream:
+        header = next(csv.reader(stream), [])
+    if tuple(header) != COLUMNS:
+        raise RunsFileError(f"{path}: its header is not {','.join(COLUMNS)}")
+    return False
+
+
+def append_row(row: dict[str, Any], path: Path = RUNS_FILE) -> None:
+    """Append ``row`` (the keys of :data:`COLUMNS`; None is an empty cell), writing the
+    header first into a new file.
+
+    :raises RunsFileError: an existing file with another header
+    """
+    unknown = sorted(set(row) - set(COLUMNS))
+    if unknown:
+        raise ValueError(f"unknown run column(s) {unknown}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = check_file(path)
+    with open(path, "a", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=COLUMNS)
+        if new:
+            writer.writeheader()
+        writer.writerow({column: "" if row.get(column) is None else row[column]
+                         for column in COLUMNS})
+
+
+def read_rows(path: Path = RUNS_FILE) -> list[dict[str, str]]:
+    """Every row of a runs file, as text."""
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
