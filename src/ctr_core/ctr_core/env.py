@@ -44,7 +44,7 @@ class CTRReachEnv(gym.Env):
     | key             | content                                               | unit  |
     |-----------------|-------------------------------------------------------|-------|
     | `observation`   | cos alpha_i, sin alpha_i, beta_i per tube (eq. 1, in  | -, m  |
-    |                 | the chosen representation), then the goal tolerance   | m     |
+    |                 | the chosen representation), then the goal tolerance  | m     |
     | `achieved_goal` | measured tip position                                 | m     |
     | `desired_goal`  | goal position                                         | m     |
 

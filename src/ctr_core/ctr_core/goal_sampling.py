@@ -40,8 +40,9 @@ class NearGoals(gym.Wrapper):
     :param near_goal_radius: in goal tolerances, > 0
     """
 
-    def __init__(self, env: gym.Env, near_goal_fraction: float = 0.0,
-                 near_goal_radius: float = 2.0) -> None:
+    def __init__(self, env: gym.Env,
+                 near_goal_fraction: float = NEAR_GOALS["near_goal_fraction"].default,
+                 near_goal_radius: float = NEAR_GOALS["near_goal_radius"].default) -> None:
         super().__init__(env)
         settings = NEAR_GOALS.check({"near_goal_fraction": near_goal_fraction,
                                      "near_goal_radius": near_goal_radius})

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ctr_core.robot import N_JOINTS, ForwardResult, InvalidJointsError, Robot
-from ctr_core.settings import SENSOR_NOISE, STEP_LIMITS
+from ctr_core.settings import ENV, SENSOR_NOISE, STEP_LIMITS
 
 
 def random_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:
@@ -54,19 +54,19 @@ class SensorNoise:
 
     @classmethod
     def from_option(cls, option: "SensorNoise | str | dict | None") -> "SensorNoise":
-        """``None``/``"none"``, ``"paper"``, a dict of stds, or an instance."""
+        """``None``/``"none"``, ``"paper"``, a dict of stds, or an instance, as the env's
+        ``noise`` setting (:data:`ctr_core.settings.ENV`) checks it.
+
+        :raises ParameterError: anything else, or a bad std
+        """
+        option = ENV["noise"].check(option)
         if option is None or option == "none":
             return cls()
         if option == "paper":
             return cls.paper()
         if isinstance(option, cls):
             return option
-        if isinstance(option, dict):
-            unknown = set(option) - {"rotation", "extension", "tracking"}
-            if unknown:
-                raise ValueError(f"unknown noise field(s) {sorted(unknown)}")
-            return cls(**{key: float(value) for key, value in option.items()})
-        raise ValueError(f"noise must be None, 'none', 'paper' or a dict of stds, got {option!r}")
+        return cls(**option)
 
     @property
     def enabled(self) -> bool:

@@ -74,8 +74,8 @@ def declare_settings(node: Node, settings: Iterable[Setting]) -> dict[str, Any]:
         except InvalidParameterValueException as error:
             # rclpy's message states the range, not the setting's rule: take the value without
             # the range and let the setting's check say what is wrong with it.
-            unranged = ParameterDescriptor(description=setting.description, read_only=True,
-                                           dynamic_typing=True)
+            unranged = descriptor(setting)
+            unranged.floating_point_range, unranged.integer_range = [], []
             given = node.declare_parameter(setting.name, ros_default(setting), unranged).value
             from_ros(setting, given)
             raise ParameterError(f"{setting.name}: {error.args[0]}") from None
