@@ -1,78 +1,120 @@
-"""Training speed (issue 3's target: >= 185 env steps/s on 2 cores): the same config trained
-in three modes, one after the other in the same run:
+"""Training speed: env steps/s of whole training runs, this tree's code against a baseline
+commit's, with one trial and with several trials at once, all in the same run.
 
-* ``inline``: envs and evaluations in the training process (``eval.background: false``);
-* ``sync``: envs in the training process, evaluations in a worker process (the default);
-* ``overlapped``: also the envs in subprocesses, the gradient steps running while they step
-  (``algo.subprocess_envs: true``).
+    .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
+        [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline]
 
-    .venv/bin/python benchmarks/bench_training.py [--config training/configs/ego_decay.yaml]
-                                                  [--steps 30000] [--modes inline sync overlapped]
-
-Each mode is a fresh ``training/train.py`` run of ``--steps`` steps into a temporary folder,
-evaluations included at the config's cadence (every 20,000 steps: 30,000 steps hold one, in
-the middle); the figure is its ``summary.json`` ``steps_per_s``. A 500k-step run at that rate
-takes 500,000 / steps_per_s seconds. Run it on an otherwise idle machine: all but ``inline``
-use the second core.
+Each (code, trials) case starts ``trials`` runs of the config together (seeds 0, 1, ...), each
+one process with one torch thread, into a temporary folder, evaluations and checkpoints at the
+config's cadence, as ``ctr-train`` runs them. The figures are each run's ``summary.json``
+``steps_per_s`` and their sum. The baseline is ``--baseline``'s commit checked out into a
+temporary git worktree (its kernels compiled first, not timed), run with its own code. A full
+run (the default 500,000 steps) is what the target is stated for: later phases reset more
+often and the evaluations add up. Run it on an otherwise idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
-import yaml
-
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "training"))
-
-import train  # noqa: E402
-
-# mode: (algo.subprocess_envs, eval.background)
-MODES = {"inline": (False, False), "sync": (False, True), "overlapped": (True, True)}
+# The last commit before the fused gradient step and the numpy HER sampler.
+BASELINE_COMMIT = "cbf529c"
+TARGET_STEPS_PER_S = 400.0
 
 
-def run(config: Path, steps: int, mode: str, folder: Path) -> dict:
-    data = yaml.safe_load(config.read_text())
-    data.setdefault("algo", {})["subprocess_envs"], data.setdefault("eval", {})["background"] = \
-        MODES[mode]
-    data["checkpoint_every"] = 10 * steps  # no checkpoint: it is not what is measured
-    config_path = folder / f"{mode}.yaml"
-    config_path.write_text(yaml.safe_dump(data))
-    out = folder / mode
-    code = train.main(["--config", str(config_path), "--out", str(out), "--steps", str(steps),
-                       "--no-progress"])
-    if code != 0:
-        raise SystemExit(f"training in mode {mode} failed with exit code {code}")
-    return json.loads((out / "summary.json").read_text())
+def train_command(tree: Path) -> list[str]:
+    """The training command of the code in ``tree`` (a script before ``ctr_training``)."""
+    script = tree / "training" / "train.py"
+    if script.is_file():
+        return [sys.executable, str(script)]
+    return [sys.executable, "-m", "ctr_training.train"]
+
+
+def code_environment(tree: Path) -> dict[str, str]:
+    """The environment that makes Python import ``tree``'s ctr_core and ctr_training."""
+    environment = dict(os.environ)
+    paths = [str(tree / "src" / "ctr_core"), str(tree / "training")]
+    environment["PYTHONPATH"] = os.pathsep.join(paths + [environment.get("PYTHONPATH", "")])
+    return environment
+
+
+def baseline_tree(revision: str, folder: Path) -> Path:
+    """``revision`` checked out into a worktree under ``folder``, its kernels compiled."""
+    tree = folder / "baseline"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet",
+                    str(tree), revision], check=True)
+    subprocess.run([sys.executable, "-m", "ctr_core.kernels"], env=code_environment(tree),
+                   check=True, stdout=subprocess.DEVNULL)
+    return tree
+
+
+def run_case(tree: Path, config: Path, steps: int, trials: int, folder: Path) -> list[dict]:
+    """``trials`` runs of ``config`` started together with ``tree``'s code; their summaries."""
+    processes, outs = [], []
+    for seed in range(trials):
+        out = folder / f"seed{seed}"
+        outs.append(out)
+        command = [*train_command(tree), "--config", str(config), "--steps", str(steps),
+                   "--seed", str(seed), "--out", str(out), "--no-progress"]
+        processes.append(subprocess.Popen(command, env=code_environment(tree), cwd=tree,
+                                          stdout=subprocess.DEVNULL))
+    failed = [process.wait() for process in processes]
+    if any(failed):
+        raise SystemExit(f"a training run failed (exit codes {failed}); command: {command}")
+    return [json.loads((out / "summary.json").read_text()) for out in outs]
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", type=Path, default=ROOT / "training/configs/ego_decay.yaml")
-    parser.add_argument("--steps", type=int, default=30_000)
-    parser.add_argument("--modes", nargs="+", choices=list(MODES), default=list(MODES))
+    parser.add_argument("--config", type=Path,
+                        default=ROOT / "training/configs/paper/ego_decay.yaml")
+    parser.add_argument("--steps", type=int, default=500_000)
+    parser.add_argument("--trials", type=int, nargs="+", default=[1, 2],
+                        help="numbers of concurrent trials to measure")
+    parser.add_argument("--baseline", default=BASELINE_COMMIT, metavar="REV",
+                        help=f"baseline commit (default {BASELINE_COMMIT})")
+    parser.add_argument("--no-baseline", action="store_true", help="measure this tree only")
     args = parser.parse_args(argv)
-    if args.steps <= 0:
-        parser.error("--steps must be positive")
-    results = {}
-    with tempfile.TemporaryDirectory(prefix="bench-training-") as folder:
-        for mode in args.modes:
-            results[mode] = run(args.config, args.steps, mode, Path(folder))
-            rate = results[mode]["steps_per_s"]
-            print(f"{mode:>10}: {rate:6.1f} env steps/s over {args.steps} steps "
-                  f"({results[mode]['wall_s']:.0f} s; 500k steps in "
-                  f"{500_000 / rate / 60:.0f} min)")
-    if "inline" in results:
-        for mode in results:
-            if mode != "inline":
-                ratio = results[mode]["steps_per_s"] / results["inline"]["steps_per_s"]
-                print(f"{mode} / inline: x{ratio:.2f}")
-    print("target: 185 steps/s (a 500k-step run in 45 min)")
+    if args.steps <= 0 or min(args.trials) <= 0:
+        parser.error("--steps and --trials must be positive")
+    config = args.config.resolve()
+    with tempfile.TemporaryDirectory(prefix="bench-training-") as scratch:
+        scratch = Path(scratch)
+        trees = {"this tree": ROOT}
+        if not args.no_baseline:
+            trees = {f"baseline {args.baseline}": baseline_tree(args.baseline, scratch),
+                     **trees}
+        try:
+            rates = {}
+            for label, tree in trees.items():
+                for trials in args.trials:
+                    started = time.perf_counter()
+                    summaries = run_case(tree, config, args.steps, trials,
+                                         scratch / f"{label.split()[0]}-{trials}")
+                    each = [summary["steps_per_s"] for summary in summaries]
+                    rates[label, trials] = sum(each)
+                    print(f"{label:>18}, {trials} trial(s): {sum(each):6.1f} env steps/s in all"
+                          f" (each: {', '.join(f'{rate:.1f}' for rate in each)}); "
+                          f"{args.steps} steps per trial in {time.perf_counter() - started:.0f}"
+                          f" s", flush=True)
+        finally:
+            if not args.no_baseline:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(trees[f"baseline {args.baseline}"])], check=False)
+    if not args.no_baseline:
+        for trials in args.trials:
+            ratio = rates["this tree", trials] / rates[f"baseline {args.baseline}", trials]
+            print(f"this tree / baseline, {trials} trial(s): x{ratio:.2f}")
+    print(f"target: {TARGET_STEPS_PER_S:.0f} env steps/s with one trial over a full run")
     return 0
 
 

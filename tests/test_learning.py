@@ -22,14 +22,12 @@ from ctr_core.observation import InputScaling, policy_input
 from ctr_core.reward import TOLERANCE_INDEX
 from ctr_core.robot import Robot
 from ctr_core.runtime import PolicyLoadError, PolicyRuntime
+from ctr_training import train
+from ctr_training.config import load_config
+from ctr_training.export import export, load_model
+from ctr_training.export import main as export_main
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "training"))
-
-import train  # noqa: E402
-from config import load_config  # noqa: E402
-from export import export, load_model  # noqa: E402
-from export import main as export_main  # noqa: E402
 
 SMOKE_CONFIG = {
     "name": "smoke",
@@ -191,21 +189,33 @@ def test_init_from_fine_tunes_from_the_source_networks_and_buffer(smoke_run: Pat
     assert not (tmp_path / "bad").exists()
 
 
-def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: Path) -> None:
-    config = load_config(smoke_run / "config.yaml")
-    model = load_model(smoke_run / "model.zip", config)
-    model.load_replay_buffer(smoke_run / "checkpoints" / "replay_buffer.pkl")
-    buffer = model.replay_buffer
+def _trained_model(run: Path):
+    config = load_config(run / "config.yaml")
+    model = load_model(run / "model.zip", config)
+    model.load_replay_buffer(run / "checkpoints" / "replay_buffer.pkl")
+    return model
+
+
+def _fixed_transitions(buffer, count: int, seed: int):
+    """``count`` (row, env) indices of transitions of ended episodes, drawn with ``seed``."""
+    rng = np.random.default_rng(seed)
+    rows = rng.integers(0, buffer.pos, 4 * count)
+    envs = rng.integers(0, buffer.n_envs, 4 * count)
+    ended = buffer.ep_length[rows, envs] > 0
+    return rows[ended][:count], envs[ended][:count]
+
+
+def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(
+        smoke_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    buffer = _trained_model(smoke_run).replay_buffer
     n_envs = buffer.n_envs
     schedule = GoalTolerance("linear", 0.020, 0.001, 2000)
-    rng = np.random.default_rng(0)
-    filled = buffer.pos
-    batch = rng.integers(0, filled, 300)
-    envs = rng.integers(0, n_envs, 300)
-    samples = buffer._get_virtual_samples(batch, envs)
-    obs = {key: value.numpy() for key, value in samples.observations.items()}
-    next_obs = {key: value.numpy() for key, value in samples.next_observations.items()}
-    rewards = samples.rewards.numpy().ravel()
+    batch, envs = _fixed_transitions(buffer, 300, 0)
+    monkeypatch.setattr(buffer, "_valid_transitions", lambda size: (batch[:size], envs[:size]))
+    obs, actions, next_obs, rewards, dones = buffer.sample_relabelled(len(batch))
+    virtual = int(buffer.her_ratio * len(batch))
+    assert 0 < virtual < len(batch)
+    np.testing.assert_array_equal(actions, buffer.actions[batch, envs])
     # Tolerance in force when each transition was collected: each env advanced its
     # curriculum by n_envs per step (the training callback synchronises it to the same count).
     expected_tolerance = np.array([schedule((index + 1) * n_envs) for index in batch])
@@ -213,7 +223,7 @@ def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: 
                                rtol=1e-6)
     # Relabelled goals are achieved goals of the same episode, at or after the transition.
     stored_next_achieved = buffer.next_observations["achieved_goal"]
-    for row, (index, env_index) in enumerate(zip(batch, envs)):
+    for row, (index, env_index) in enumerate(zip(batch[:virtual], envs[:virtual])):
         episode_end = buffer.ep_start[index, env_index] + buffer.ep_length[index, env_index]
         future = np.arange(index, episode_end) % buffer.buffer_size
         distances = np.linalg.norm(stored_next_achieved[future, env_index]
@@ -222,50 +232,158 @@ def test_her_relabelling_keeps_error_tolerance_and_reward_consistent(smoke_run: 
     np.testing.assert_array_equal(obs["desired_goal"], next_obs["desired_goal"])
     distance = np.linalg.norm(next_obs["achieved_goal"].astype(np.float64)
                               - next_obs["desired_goal"], axis=1)
-    np.testing.assert_array_equal(rewards, -(distance > expected_tolerance).astype(np.float32))
-    assert (rewards == 0).any() and (rewards == -1).any()
-    # The goal error the networks see follows the relabelled goal.
-    extractor = model.policy.actor.features_extractor
+    np.testing.assert_array_equal(rewards[:virtual],
+                                  -(distance > expected_tolerance)[:virtual].astype(np.float32))
+    assert (rewards[:virtual] == 0).any() and (rewards[:virtual] == -1).any()
+    # The rest are the stored transitions, as collected; the buffer itself is untouched.
+    real = slice(virtual, None)
+    np.testing.assert_array_equal(obs["desired_goal"][real],
+                                  buffer.observations["desired_goal"][batch[real], envs[real]])
+    np.testing.assert_array_equal(rewards[real], buffer.rewards[batch[real], envs[real]])
+    np.testing.assert_array_equal(dones, buffer.dones[batch, envs]
+                                  * (1 - buffer.timeouts[batch, envs]))
+    # The features the networks train on are the runtime's eq. 5 input (policy_input), which
+    # the actor's extractor computes from the same dicts when it acts.
+    from ctr_core.learning import TrainingBatch, extractor_scaling
+
+    extractor = _trained_model(smoke_run).policy.actor.features_extractor
+    scaling = extractor_scaling(extractor)
+    monkeypatch.setattr(np.random, "randint", np.random.RandomState(3).randint)
+    training = buffer.sample_training_batch(len(batch), scaling)
+    assert isinstance(training, TrainingBatch)
+    monkeypatch.setattr(np.random, "randint", np.random.RandomState(3).randint)
+    obs, actions, next_obs, rewards, dones = buffer.sample_relabelled(len(batch))
     with th.no_grad():
         features = extractor({key: th.as_tensor(value) for key, value in obs.items()}).numpy()
-    np.testing.assert_allclose(features[:, 9:12] * extractor.error_scale,
-                               obs["achieved_goal"] - obs["desired_goal"], atol=1e-7)
+    np.testing.assert_allclose(training.features.numpy(), features, atol=1e-5)
+    np.testing.assert_allclose(training.next_features.numpy(),
+                               policy_input(next_obs, scaling), atol=1e-5)
+    np.testing.assert_array_equal(training.rewards.numpy().ravel(), rewards)
+
+
+def test_sampling_draws_only_transitions_of_ended_episodes(smoke_run: Path) -> None:
+    buffer = _trained_model(smoke_run).replay_buffer
+    # Loading ended the last episodes; the last 7 steps of env 0 as an episode still running.
+    buffer.ep_length[buffer.pos - 7:buffer.pos, 0] = 0
+    np.random.seed(0)
+    rows, envs = buffer._valid_transitions(20_000)
+    assert (buffer.ep_length[rows, envs] > 0).all() and (rows < buffer.pos).all()
+    valid = np.flatnonzero(buffer.ep_length[:buffer.pos].reshape(-1) > 0)
+    assert valid.size == buffer.pos * buffer.n_envs - 7
+    drawn = np.unique(rows * buffer.n_envs + envs)
+    assert set(drawn) <= set(valid) and drawn.size > 0.95 * valid.size  # uniform over them
+    buffer.ep_length[:] = 0  # no episode has ended
+    with pytest.raises(RuntimeError, match="end of the first episode"):
+        buffer._valid_transitions(8)
 
 
 def test_terminal_on_success_ends_relabelled_transitions_that_reach_their_goal(
-        smoke_run: Path) -> None:
-    config = load_config(smoke_run / "config.yaml")
-    model = load_model(smoke_run / "model.zip", config)
-    model.load_replay_buffer(smoke_run / "checkpoints" / "replay_buffer.pkl")
-    buffer = model.replay_buffer
+        smoke_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    buffer = _trained_model(smoke_run).replay_buffer
     assert buffer.terminal_on_success is False  # the paper-settings default
-    rng = np.random.default_rng(1)
-    batch = rng.integers(0, buffer.pos, 400)
-    envs = rng.integers(0, buffer.n_envs, 400)
+    batch, envs = _fixed_transitions(buffer, 400, 1)
+    monkeypatch.setattr(buffer, "_valid_transitions", lambda size: (batch, envs))
+    virtual = int(buffer.her_ratio * len(batch))
     stored = buffer.dones[batch, envs] * (1 - buffer.timeouts[batch, envs])
 
     def sample(terminal_on_success: bool):
         buffer.terminal_on_success = terminal_on_success
         np.random.seed(7)  # the same relabelled goals both times
-        samples = buffer._get_virtual_samples(batch, envs)
-        return samples.rewards.numpy().ravel(), samples.dones.numpy().ravel()
+        _, _, _, rewards, dones = buffer.sample_relabelled(len(batch))
+        return rewards, dones
 
     rewards_off, dones_off = sample(False)
     rewards_on, dones_on = sample(True)
     np.testing.assert_array_equal(rewards_on, rewards_off)
     np.testing.assert_array_equal(dones_off, stored)
-    np.testing.assert_array_equal(dones_on, np.maximum(stored, rewards_on == 0))
-    assert ((rewards_on == 0) & (stored == 0)).any()  # the option changes some transitions
+    np.testing.assert_array_equal(dones_on[:virtual],
+                                  np.maximum(stored, rewards_on == 0)[:virtual])
+    np.testing.assert_array_equal(dones_on[virtual:], stored[virtual:])
+    assert ((rewards_on == 0) & (stored == 0))[:virtual].any()  # the option changes some
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "training" / "configs").glob("*.yaml")),
-                         ids=lambda path: path.stem)
+def _reference_update(model, data) -> None:
+    """One DDPG + HER update as SB3's modules compute it on observation dicts (features
+    extractor, ``q1_forward``, ``polyak_update``): what the fused step must equal."""
+    import torch.nn.functional as F
+    from stable_baselines3.common.utils import polyak_update
+
+    lowest = -1.0 / (1.0 - model.gamma)
+    with th.no_grad():
+        next_actions = model.actor_target(data.next_observations)
+        next_q = model.critic_target.q1_forward(data.next_observations, next_actions)
+        target = data.rewards + (1 - data.dones) * model.gamma * next_q
+        if model.clip_target:
+            target = target.clamp(lowest, 0.0)
+    critic_loss = F.mse_loss(model.critic.q1_forward(data.observations, data.actions), target)
+    model.critic.optimizer.zero_grad()
+    critic_loss.backward()
+    model.critic.optimizer.step()
+    actions = model.actor(data.observations)
+    actor_loss = (-model.critic.q1_forward(data.observations, actions).mean()
+                  + model.action_l2 * actions.pow(2).mean())
+    model.actor.optimizer.zero_grad()
+    actor_loss.backward()
+    model.actor.optimizer.step()
+    polyak_update(model.critic.parameters(), model.critic_target.parameters(), model.tau)
+    polyak_update(model.actor.parameters(), model.actor_target.parameters(), model.tau)
+
+
+@pytest.mark.parametrize("regularised", [True, False], ids=["l2-and-clip", "plain-ddpg"])
+def test_the_fused_gradient_step_is_the_ddpg_update_of_sb3s_modules(
+        smoke_run: Path, monkeypatch: pytest.MonkeyPatch, regularised: bool) -> None:
+    from stable_baselines3.common.logger import configure
+
+    fused, reference = _trained_model(smoke_run), _trained_model(smoke_run)
+    for model in (fused, reference):
+        model.set_logger(configure(None, []))
+        model.action_l2, model.clip_target = (1.0, True) if regularised else (0.0, False)
+    batch, envs = _fixed_transitions(fused.replay_buffer, 32, 2)
+    for _ in range(3):  # three updates in a row: the optimiser states and targets move too
+        for model in (fused, reference):
+            monkeypatch.setattr(model.replay_buffer, "_valid_transitions",
+                                lambda size: (batch, envs))
+        np.random.seed(5)
+        data = reference.replay_buffer.sample(len(batch))
+        _reference_update(reference, data)
+        np.random.seed(5)  # the same relabelled goals
+        fused._gradient_steps_now(1, len(batch))
+        for name, module in (("actor", "actor"), ("critic", "critic"),
+                             ("actor target", "actor_target"),
+                             ("critic target", "critic_target")):
+            ours = dict(getattr(fused, module).named_parameters())
+            theirs = dict(getattr(reference, module).named_parameters())
+            assert ours.keys() == theirs.keys()
+            for key in ours:
+                np.testing.assert_allclose(ours[key].detach().numpy(),
+                                           theirs[key].detach().numpy(), atol=2e-6,
+                                           err_msg=f"{name} {key}")
+
+
+CONFIGS = ROOT / "training" / "configs"
+CONFIG_FOLDERS = ("paper", "shipped", "ablations")
+
+
+def test_the_configs_are_arranged_as_paper_shipped_and_ablations() -> None:
+    assert sorted(path.name for path in CONFIGS.iterdir()) == sorted(CONFIG_FOLDERS)
+    assert {path.stem for path in (CONFIGS / "paper").glob("*.yaml")} == {
+        f"{representation}_{curriculum}" for representation in ("ego", "proprio")
+        for curriculum in ("constant", "linear", "decay")} | {"ego_decay_robust"}
+    # An ablation states what it changes, over a base: a few lines of settings.
+    for path in (CONFIGS / "ablations").glob("*.yaml"):
+        settings = [line for line in path.read_text().splitlines()
+                    if line.strip() and not line.startswith("#")]
+        assert settings[0].startswith("base: ") and len(settings) <= 16, path.name
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.yaml")),
+                         ids=lambda path: f"{path.parent.name}/{path.stem}")
 def test_every_committed_config_loads_and_builds_its_env(path: Path) -> None:
     config = load_config(path)
     assert config.name == path.stem  # the run folder and the README commands use the stem
-    # Table II length or longer; a fine-tune goes on from a committed config's run.
+    # Table II length or longer; a fine-tune goes on from a config beside it.
     assert config.total_steps >= 500_000 or (
-        ROOT / "training" / "configs" / f"{config.fine_tunes}.yaml").is_file()
+        path.parent / f"{config.fine_tunes}.yaml").is_file()
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=config.max_episode_steps,
                    **config.env_kwargs())
     try:
@@ -276,7 +394,7 @@ def test_every_committed_config_loads_and_builds_its_env(path: Path) -> None:
 
 
 def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path) -> None:
-    from config import ConfigError
+    from ctr_training.config import ConfigError
 
     config_path = tmp_path / "terminal.yaml"
     settings = copy.deepcopy(SMOKE_CONFIG)
@@ -298,7 +416,7 @@ def test_config_sets_terminal_on_success_and_rejects_non_booleans(tmp_path: Path
 def test_near_goals_are_a_training_only_section_validated_on_load(tmp_path: Path) -> None:
     """Near goals (ctr_core.goal_sampling): in the training envs only (evaluations keep Table
     II's goals), off by default, and a bad value or a key in the wrong section names itself."""
-    from config import ConfigError
+    from ctr_training.config import ConfigError
 
     from ctr_core.goal_sampling import NearGoals
 
@@ -309,7 +427,7 @@ def test_near_goals_are_a_training_only_section_validated_on_load(tmp_path: Path
     config = load_config(config_path)
     assert config.goal_sampling == {"near_goal_fraction": 0.5, "near_goal_radius": 3.0}
     assert "near_goal_fraction" not in config.eval_env_kwargs()
-    assert load_config(ROOT / "training" / "configs" / "ego_decay.yaml").goal_sampling[
+    assert load_config(CONFIGS / "paper" / "ego_decay.yaml").goal_sampling[
         "near_goal_fraction"] == 0.0
     env = training_envs(config.env_kwargs(), 1, 0, 5, goal_sampling=config.goal_sampling)
     try:
@@ -344,20 +462,15 @@ def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
     model = load_model(out / "model.zip", config)
     model.load_replay_buffer(out / "checkpoints" / "replay_buffer.pkl")
     buffer = model.replay_buffer
-    rng = np.random.default_rng(2)
-    batch = rng.integers(0, buffer.pos, 300)
-    envs = rng.integers(0, buffer.n_envs, 300)
-    samples = buffer._get_virtual_samples(batch, envs)
-    obs = {key: value.numpy() for key, value in samples.observations.items()}
-    next_obs = {key: value.numpy() for key, value in samples.next_observations.items()}
+    buffer.her_ratio = 1.0  # every sampled transition relabelled
+    obs, _, next_obs, rewards, _ = buffer.sample_relabelled(300)
     offsets = obs["observation"][:, 10:13]
     assert (np.linalg.norm(offsets, axis=1) > 0).all()  # tracking noise in every transition
     # The reward of a relabelled goal is the true tip's, at the stored tolerance ...
     distance = np.linalg.norm(next_obs["achieved_goal"].astype(np.float64)
                               - next_obs["desired_goal"], axis=1)
     tolerance = next_obs["observation"][:, TOLERANCE_INDEX]
-    np.testing.assert_array_equal(samples.rewards.numpy().ravel(),
-                                  -(distance > tolerance).astype(np.float32))
+    np.testing.assert_array_equal(rewards, -(distance > tolerance).astype(np.float32))
     # ... and the error the networks see is the measured tip's, for that goal.
     extractor = model.policy.actor.features_extractor
     with th.no_grad():
@@ -372,7 +485,7 @@ def test_true_tip_reward_relabels_on_the_true_tip_and_shows_the_measured_error(
     assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
     settings["env"]["reward_on_true_tip"] = "yes"
     config_path.write_text(yaml.safe_dump(settings))
-    from config import ConfigError
+    from ctr_training.config import ConfigError
     with pytest.raises(ConfigError, match="reward_on_true_tip"):
         load_config(config_path)
 
@@ -423,7 +536,7 @@ def test_follow_path_cli_tracks_with_the_actor_and_scales_its_actions(
         smoke_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from ctr_core import trajectories
     from ctr_core.evaluation import follow_path
-    from follow_path import main as follow_path_main
+    from ctr_training.follow_path import main as follow_path_main
 
     export(smoke_run / "model.zip", tmp_path / "policy")
     runtime = PolicyRuntime.load(tmp_path / "policy")
@@ -455,9 +568,9 @@ def test_follow_path_cli_tracks_with_the_actor_and_scales_its_actions(
 
 def test_exploration_noise_cli_measures_a_larger_tip_move_for_more_noise(
         tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    from exploration_noise import main as exploration_noise_main
+    from ctr_training.exploration_noise import main as exploration_noise_main
 
-    config = str(ROOT / "training" / "configs" / "ego_decay_annealed.yaml")
+    config = str(CONFIGS / "ablations" / "ego_decay_annealed.yaml")
     out = tmp_path / "moves.json"
     assert exploration_noise_main(["--config", config, "--scales", "0.4", "0.04",
                                    "--samples", "12", "--json", str(out)]) == 0
@@ -493,7 +606,7 @@ def test_runtime_rejects_bad_policies(smoke_run: Path, tmp_path: Path) -> None:
 
 def test_goal_distance_limit_is_exported_loaded_and_overridden(smoke_run: Path,
                                                                tmp_path: Path) -> None:
-    import evaluate
+    from ctr_training import evaluate
 
     plain, limited = tmp_path / "plain", tmp_path / "limited"
     export(smoke_run / "model.zip", plain)
@@ -588,7 +701,7 @@ def test_action_noise_shrinks_with_the_tolerance(tmp_path: Path) -> None:
 
 def test_noise_free_envs_act_with_the_deterministic_actor_in_learn(tmp_path: Path) -> None:
     import torch
-    from config import ConfigError
+    from ctr_training.config import ConfigError
     from stable_baselines3.common.logger import configure
 
     from ctr_core.learning import CurriculumCallback
@@ -710,7 +823,7 @@ def test_background_evaluation_writes_the_in_line_rows_in_step_order(tmp_path: P
 
 def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Path,
                                                                    tmp_path: Path) -> None:
-    import evaluate
+    from ctr_training import evaluate
 
     policy = tmp_path / "policy"
     export(smoke_run / "model.zip", policy)
@@ -732,12 +845,12 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
         assert provenance["eval_seed"] == 1 and len(provenance["commit"]) == 40
         assert isinstance(provenance["dirty"], bool)
         if controller == "policy":
-            from ctr_core.provenance import canonical_sha256, file_sha256
+            from ctr_core.provenance import file_sha256
 
-            metadata = json.loads((policy / "policy.json").read_text())
             assert provenance["actor_sha256"] == file_sha256(policy / "actor.safetensors")
-            assert provenance["train_config_sha256"] == canonical_sha256(
-                metadata["source"]["config"])
+            # The training config's own hash (the name left out), as its run recorded it.
+            assert provenance["train_config_sha256"] == load_config(
+                smoke_run / "config.yaml").sha256()
             assert provenance["train_seed"] == SMOKE_CONFIG["seed"]
         else:
             assert "actor_sha256" not in provenance
@@ -764,7 +877,7 @@ def test_evaluate_reports_table_ii_figures_for_policy_and_jacobian(smoke_run: Pa
 
 def test_evaluate_judges_success_at_the_goal_tolerance_it_is_given(smoke_run: Path,
                                                                    tmp_path: Path) -> None:
-    import evaluate
+    from ctr_training import evaluate
     from ctr_core.evaluation import run_episodes
 
     policy = tmp_path / "policy"
@@ -789,7 +902,7 @@ def test_evaluate_judges_success_at_the_goal_tolerance_it_is_given(smoke_run: Pa
 
 
 def test_failure_bands_split_failed_episodes_and_their_share_of_the_mean() -> None:
-    import evaluate
+    from ctr_training import evaluate
 
     errors = np.array([0.5, 0.9, 1.5, 3.0, 4.0, 15.0, 40.0, 1.2])
     successes = np.array([True, True, False, False, False, False, False, True])
@@ -807,7 +920,7 @@ def test_failure_bands_split_failed_episodes_and_their_share_of_the_mean() -> No
 @pytest.mark.parametrize("representation", ["egocentric", "proprioceptive"])
 def test_jacobian_baseline_reaches_a_nearby_goal_through_the_observation(
         representation: str) -> None:
-    import evaluate
+    from ctr_training import evaluate
 
     robot = ctr_core.load_robot()
     env = gym.make(ctr_core.ENV_ID, max_episode_steps=60, representation=representation,
@@ -851,7 +964,7 @@ def test_killed_training_leaves_no_worker_behind(signum: int, tmp_path: Path) ->
     config_path.write_text(yaml.safe_dump(dict(
         SMOKE_CONFIG, total_steps=100_000, eval={"every_steps": 200, "episodes": 20})))
     process = subprocess.Popen(
-        [sys.executable, str(ROOT / "training" / "train.py"), "--config", str(config_path),
+        [str(Path(sys.executable).parent / "ctr-train"), "--config", str(config_path),
          "--out", str(tmp_path / "run"), "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -873,7 +986,7 @@ def test_killed_training_leaves_no_worker_behind(signum: int, tmp_path: Path) ->
 
 def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
                                                             tmp_path: Path) -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     policy = tmp_path / "policy"
     export(smoke_run / "model.zip", policy)
@@ -920,7 +1033,7 @@ def test_diagnose_sorts_every_episode_and_probes_the_critic(smoke_run: Path,
 
 def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
                                                                 tmp_path: Path) -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     policy = tmp_path / "policy"
     export(smoke_run / "model.zip", policy)
@@ -951,7 +1064,7 @@ def test_diagnose_restarts_far_episodes_without_disturbing_them(smoke_run: Path,
 
 
 def test_diagnose_splits_episodes_by_the_goal_distance_from_the_axis() -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     rows = [{"goal_mm": [30.0, 40.0, 200.0], "final_error_mm": 0.5, "success": True},  # 50
             {"goal_mm": [0.0, -120.0, 150.0], "final_error_mm": 30.0, "success": False},
@@ -970,7 +1083,7 @@ def test_diagnose_splits_episodes_by_the_goal_distance_from_the_axis() -> None:
 
 
 def test_diagnose_reports_where_successes_land_by_where_their_last_step_began() -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     rows = [{"final_error_mm": 0.8, "success": True, "entered_from_mm": 1.5},
             {"final_error_mm": 0.2, "success": True, "entered_from_mm": 3.0},
@@ -994,7 +1107,7 @@ def test_diagnose_reports_where_successes_land_by_where_their_last_step_began() 
 
 
 def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     # back and forth by 2 mm for 10 steps: a 20 mm path with no net displacement
     tips = [np.array([0.0, 0.0, 100.0 + 2.0 * (step % 2)]) for step in range(11)]
@@ -1011,7 +1124,7 @@ def test_diagnose_end_motion_tells_an_oscillation_from_rest() -> None:
 
 
 def test_diagnose_action_cosine_tells_a_swing_from_a_push() -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     action = np.array([0.3, -0.1, 0.0, 0.5, -0.4, 0.1])
     assert diagnose.action_cosine([action * (-1) ** k for k in range(10)]) == pytest.approx(-1.0)
@@ -1024,7 +1137,7 @@ def test_diagnose_action_cosine_tells_a_swing_from_a_push() -> None:
 
 def test_diagnose_one_step_probe_reports_each_offset(
         smoke_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    import diagnose
+    from ctr_training import diagnose
 
     policy = tmp_path / "policy"
     export(smoke_run / "model.zip", policy)
@@ -1051,7 +1164,7 @@ def test_diagnose_one_step_probe_reports_each_offset(
 
 
 def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -> None:
-    import plot_curves
+    from ctr_training import plot_curves
 
     header = "step,episodes,mean_error_mm,error_var_mm2,median_error_mm,success_rate,"
     run = tmp_path / "run"
@@ -1096,7 +1209,7 @@ def test_set_noise_std_changes_what_sb3s_gaussian_noise_draws() -> None:
 
 
 def test_a_config_states_what_differs_from_its_base(tmp_path: Path) -> None:
-    from config import ConfigError, resolve
+    from ctr_training.config import ConfigError, resolve
 
     (tmp_path / "parent.yaml").write_text(yaml.safe_dump(SMOKE_CONFIG))
     (tmp_path / "child.yaml").write_text(
@@ -1111,8 +1224,7 @@ def test_a_config_states_what_differs_from_its_base(tmp_path: Path) -> None:
     assert load_config(tmp_path / "flat.yaml").sha256() == child.sha256() != parent.sha256()
     assert "base" not in resolve(tmp_path / "child.yaml")
     # The shipped robust recipe's chain resolves to the settings it was trained with.
-    configs = ROOT / "training" / "configs"
-    near = load_config(configs / "ego_decay_robust_near.yaml")
+    near = load_config(CONFIGS / "shipped" / "ego_decay_robust_source.yaml")
     assert near.env["noise"] == "paper" and near.env["reward_on_true_tip"] is True
     assert near.goal_sampling["near_goal_fraction"] == 0.5
     for text, message in (("base: missing\n", "cannot read"),
@@ -1126,8 +1238,8 @@ def test_a_config_states_what_differs_from_its_base(tmp_path: Path) -> None:
 
 
 def test_evaluate_records_a_row_with_provenance(smoke_run: Path, tmp_path: Path) -> None:
-    import evaluate
-    from runs import COLUMNS, read_rows
+    from ctr_training import evaluate
+    from ctr_training.runs import COLUMNS, read_rows
 
     policy = tmp_path / "policy"
     export(smoke_run / "model.zip", policy)
@@ -1159,15 +1271,15 @@ def test_evaluate_records_a_row_with_provenance(smoke_run: Path, tmp_path: Path)
 
 def test_the_shipped_policies_still_give_their_committed_regression_rows() -> None:
     """Each shipped policy, re-evaluated on the episodes of its committed row (experiment
-    ``shipped``, stage ``regression``), gives that row's figures: the same actor (hash) and
+    ``release``, stage ``regression``), gives that row's figures: the same actor (hash) and
     the same successes; the mean error to 1e-9 mm (the kernels are compiled per machine)."""
-    import evaluate
-    from runs import read_rows
+    from ctr_training import evaluate
+    from ctr_training.runs import read_rows
 
     from ctr_core.runtime import shipped_policy_names
 
     rows = [row for row in read_rows() if (row["experiment"], row["stage"]) ==
-            ("shipped", "regression")]
+            ("release", "regression")]
     assert {row["trial"] for row in rows} == set(shipped_policy_names())
     for row in rows:
         runtime = PolicyRuntime.load(row["policy"])

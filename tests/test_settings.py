@@ -25,9 +25,9 @@ from ctr_ros_util.parameters import descriptor, from_ros, ros_default
 from ctr_sim_node.sim_node import PARAMETERS as SIM_NODE
 from ctr_trajectory_node.trajectory_node import PARAMETERS as TRAJECTORY_NODE
 
+from ctr_training.config import TrainingConfig, load_config
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "training"))
-from config import TrainingConfig, load_config  # noqa: E402
 
 NODES = {"ctr_sim_node": SIM_NODE, "ctr_policy_node": POLICY_NODE,
          "ctr_trajectory_node": TRAJECTORY_NODE}
@@ -63,7 +63,7 @@ def test_a_config_without_an_env_section_trains_the_schema_defaults(tmp_path: Pa
     path = tmp_path / "bare.yaml"
     path.write_text("name: bare\n")
     assert load_config(path).env == ENV.defaults()
-    for config in sorted((ROOT / "training" / "configs").glob("*.yaml")):
+    for config in sorted((ROOT / "training" / "configs").glob("*/*.yaml")):
         assert set(load_config(config).env) == set(ENV.names), config.name
 
 

@@ -1,8 +1,8 @@
 """The reliability suite shares the helpers of ``tests/`` (``rosutil``) and writes policies
-through ``training/export.py``.
+through ``ctr_training.export``.
 
 ``tests/`` has no ``__init__.py``, so pytest (prepend import mode) puts only this folder on
-``sys.path`` for the modules here: add ``tests/`` and ``training/`` too.
+``sys.path`` for the modules here: add ``tests/`` too.
 """
 
 from __future__ import annotations
@@ -11,6 +11,5 @@ import sys
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parents[1]
-for folder in (TESTS, TESTS.parent / "training"):
-    if str(folder) not in sys.path:
-        sys.path.insert(0, str(folder))
+if str(TESTS) not in sys.path:
+    sys.path.insert(0, str(TESTS))

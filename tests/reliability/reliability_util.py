@@ -60,7 +60,7 @@ def write_random_policy(folder: Path, *, representation: str = "egocentric",
     :param hidden: hidden layer widths
     :return: ``folder``
     """
-    from export import policy_metadata, write_policy
+    from ctr_training.export import policy_metadata, write_policy
 
     rng = np.random.default_rng(seed)
     widths = [POLICY_INPUT_SIZE, *hidden, 6]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -30,14 +30,30 @@ from stable_baselines3.common.noise import (ActionNoise, NormalActionNoise,
                                             VectorizedActionNoise)
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import MultiInputPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from ctr_core.evaluation import BackgroundEvaluation, evaluate_actor
 from ctr_core.observation import (MEASUREMENT_OFFSET, OBSERVATION_SIZE, POLICY_INPUT_SIZE,
-                                  InputScaling)
+                                  InputScaling, policy_input)
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
+
+
+class TrainingBatch(NamedTuple):
+    """A replay batch as the networks take it: eq. 5 features (float32 tensors, one row per
+    transition) before and after each action, the action, the reward and the done flag."""
+
+    features: th.Tensor
+    actions: th.Tensor
+    next_features: th.Tensor
+    rewards: th.Tensor
+    dones: th.Tensor
+
+
+def extractor_scaling(extractor: "GoalErrorExtractor") -> InputScaling:
+    """The input scaling a :class:`GoalErrorExtractor` applies."""
+    return InputScaling(extension=1.0 / float(extractor.feature_scale[2]),
+                        error=extractor.error_scale, tolerance=extractor.tolerance_scale)
 
 
 class OverlappedVecEnv(VecEnvWrapper):
@@ -109,39 +125,52 @@ class HerDDPG(DDPG):
         return [*super()._excluded_save_params(), "_pending_gradient_steps"]
 
     def _gradient_steps_now(self, gradient_steps: int, batch_size: int) -> None:
-        # No set_training_mode(True): the MLPs have no dropout or batch norm, and walking the
-        # module tree costs about a millisecond per call.
+        """SB3 DDPG's updates (critic, then actor on the updated critic, then the targets) on
+        plain MLPs fed the replay buffer's eq. 5 features, so that nothing but the networks'
+        own layers runs in torch. The actor loss's backward stops at the actor's weights (the
+        critic's weight gradients it would add are never used)."""
+        if self._vec_normalize_env is not None:
+            raise ValueError("HerDDPG trains on unnormalised goal observations: "
+                             "VecNormalize is not supported")
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        scaling = extractor_scaling(self.actor.features_extractor)
+        actor, critic = self.actor.mu, self.critic.q_networks[0]
+        actor_target, critic_target = self.actor_target.mu, self.critic_target.q_networks[0]
+        actor_parameters = list(self.actor.parameters())
+        critic_parameters = list(self.critic.parameters())
         lowest = -1.0 / (1.0 - self.gamma)
         actor_losses, critic_losses = [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            batch = self.replay_buffer.sample_training_batch(batch_size, scaling)
             with th.no_grad():
-                next_actions = self.actor_target(data.next_observations)
-                next_q = self.critic_target.q1_forward(data.next_observations, next_actions)
-                target = data.rewards + (1 - data.dones) * self.gamma * next_q
+                next_actions = actor_target(batch.next_features)
+                next_q = critic_target(th.cat([batch.next_features, next_actions], dim=1))
+                target = batch.rewards + (1 - batch.dones) * self.gamma * next_q
                 if self.clip_target:
                     target = target.clamp(lowest, 0.0)
-            current_q = self.critic.q1_forward(data.observations, data.actions)
+            current_q = critic(th.cat([batch.features, batch.actions], dim=1))
             critic_loss = F.mse_loss(current_q, target)
-            critic_losses.append(critic_loss.item())
             self.critic.optimizer.zero_grad()
-            critic_loss.backward()
+            critic_loss.backward(inputs=critic_parameters)
             self.critic.optimizer.step()
 
-            actions = self.actor(data.observations)
-            actor_loss = (-self.critic.q1_forward(data.observations, actions).mean()
+            actions = actor(batch.features)
+            actor_loss = (-critic(th.cat([batch.features, actions], dim=1)).mean()
                           + self.action_l2 * actions.pow(2).mean())
-            actor_losses.append(actor_loss.item())
             self.actor.optimizer.zero_grad()
-            actor_loss.backward()
+            actor_loss.backward(inputs=actor_parameters)
             self.actor.optimizer.step()
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+            critic_losses.append(critic_loss.detach())
+            actor_losses.append(actor_loss.detach())
+            with th.no_grad():
+                th._foreach_lerp_(list(self.critic_target.parameters()), critic_parameters,
+                                  self.tau)
+                th._foreach_lerp_(list(self.actor_target.parameters()), actor_parameters,
+                                  self.tau)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
-        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+        self.logger.record("train/actor_loss", float(th.stack(actor_losses).mean()))
+        self.logger.record("train/critic_loss", float(th.stack(critic_losses).mean()))
 
 
 class GoalPolicy(MultiInputPolicy):
@@ -188,11 +217,15 @@ class GoalErrorExtractor(BaseFeaturesExtractor):
 
 
 class CurriculumHerReplayBuffer(HerReplayBuffer):
-    """``HerReplayBuffer`` whose relabelled rewards use each transition's own tolerance.
+    """``HerReplayBuffer`` whose relabelled rewards use each transition's own tolerance, and
+    whose sampling is vectorised numpy.
 
     SB3 calls ``env.compute_reward`` with empty infos unless ``copy_info_dict`` (a deep copy per
     sample); here the tolerance in force at collection is read from the stored next
-    observation instead, and the reward is computed in the buffer (no env round trip).
+    observation instead, and the reward is computed in the buffer (no env round trip). SB3
+    lists the valid transitions (a scan of the whole buffer) for every batch; here the few
+    draws that land in a running episode are drawn again. :meth:`sample_training_batch`
+    gives the batch as the networks' eq. 5 features, which :class:`HerDDPG` trains on.
 
     :param terminal_on_success: a relabelled transition that reaches its new goal ends there
         (done = 1, target = reward 0), as the env ends an episode at success. Off (the
@@ -216,32 +249,86 @@ class CurriculumHerReplayBuffer(HerReplayBuffer):
             return th.from_numpy(array)
         return super().to_torch(array, copy)
 
-    def _get_virtual_samples(self, batch_indices: np.ndarray, env_indices: np.ndarray,
-                             env: VecNormalize | None = None) -> DictReplayBufferSamples:
-        obs = {key: value[batch_indices, env_indices, :]
-               for key, value in self.observations.items()}
-        next_obs = {key: value[batch_indices, env_indices, :]
-                    for key, value in self.next_observations.items()}
-        new_goals = self._sample_goals(batch_indices, env_indices)
-        obs["desired_goal"] = new_goals
-        next_obs["desired_goal"] = new_goals
-        # r_t depends on s_{t+1}: the next achieved goal and the tolerance of that step.
-        rewards = sparse_reward(next_obs["achieved_goal"], new_goals,
-                                next_obs["observation"][:, TOLERANCE_INDEX])
-        obs = self._normalize_obs(obs, env)
-        next_obs = self._normalize_obs(next_obs, env)
-        # Only use dones that are not due to timeouts.
-        dones = (self.dones[batch_indices, env_indices]
-                 * (1 - self.timeouts[batch_indices, env_indices]))
-        if self.terminal_on_success:
-            dones = np.maximum(dones, (rewards == 0.0).astype(dones.dtype))
+    def sample_training_batch(self, batch_size: int, scaling: InputScaling) -> TrainingBatch:
+        """A batch as ``sample`` draws it (uniform over the transitions of ended episodes, a
+        ``her_ratio`` share of them relabelled with a goal of their episode), as eq. 5
+        features (:func:`ctr_core.observation.policy_input`, the runtime's own) instead of
+        observation dicts.
+
+        :param scaling: the networks' input scaling
+        """
+        observations, actions, next_observations, rewards, dones = \
+            self.sample_relabelled(batch_size)
+
+        def tensor(array: np.ndarray) -> th.Tensor:
+            return th.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
+
+        return TrainingBatch(
+            features=tensor(policy_input(observations, scaling)),
+            actions=tensor(actions),
+            next_features=tensor(policy_input(next_observations, scaling)),
+            rewards=tensor(rewards).reshape(-1, 1),
+            dones=tensor(dones).reshape(-1, 1))
+
+    def sample_relabelled(self, batch_size: int) -> tuple[dict[str, np.ndarray], np.ndarray,
+                                                          dict[str, np.ndarray], np.ndarray,
+                                                          np.ndarray]:
+        """``batch_size`` transitions, the first ``her_ratio`` share relabelled: observations,
+        actions, next observations, rewards and dones (timeouts are not dones), as numpy."""
+        rows, envs = self._valid_transitions(batch_size)
+        virtual = int(self.her_ratio * batch_size)
+        observations = {key: value[rows, envs] for key, value in self.observations.items()}
+        next_observations = {key: value[rows, envs]
+                             for key, value in self.next_observations.items()}
+        rewards = self.rewards[rows, envs]
+        dones = self.dones[rows, envs] * (1 - self.timeouts[rows, envs])
+        if virtual:
+            goals = self._sample_goals(rows[:virtual], envs[:virtual])
+            observations["desired_goal"][:virtual] = goals
+            next_observations["desired_goal"][:virtual] = goals
+            # r_t depends on s_{t+1}: the next achieved goal and the tolerance of that step.
+            rewards[:virtual] = sparse_reward(
+                next_observations["achieved_goal"][:virtual], goals,
+                next_observations["observation"][:virtual, TOLERANCE_INDEX])
+            if self.terminal_on_success:
+                dones[:virtual] = np.maximum(dones[:virtual], rewards[:virtual] == 0.0)
+        return observations, self.actions[rows, envs], next_observations, rewards, dones
+
+    def _valid_transitions(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """(row, env) indices of ``batch_size`` transitions drawn uniformly, with replacement,
+        among those of ended episodes (as ``sample``), by redrawing the few that fall in a
+        running episode instead of listing the valid ones every time."""
+        stored = (self.buffer_size if self.full else self.pos) * self.n_envs
+        if stored == 0:
+            raise RuntimeError("Unable to sample before the end of the first episode")
+        flat = np.random.randint(stored, size=batch_size)
+        for _ in range(32):
+            invalid = np.flatnonzero(self.ep_length.reshape(-1)[flat] == 0)
+            if invalid.size == 0:
+                return np.divmod(flat, self.n_envs)
+            flat[invalid] = np.random.randint(stored, size=invalid.size)
+        # Almost nothing valid (no episode ended yet): list the valid transitions.
+        valid = np.flatnonzero(self.ep_length.reshape(-1)[:stored] > 0)
+        if valid.size == 0:
+            raise RuntimeError("Unable to sample before the end of the first episode")
+        invalid = self.ep_length.reshape(-1)[flat] == 0
+        flat[invalid] = np.random.choice(valid, size=int(invalid.sum()))
+        return np.divmod(flat, self.n_envs)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None
+               ) -> DictReplayBufferSamples:
+        """SB3's ``sample`` (observation dicts as tensors) on :meth:`sample_relabelled`."""
+        observations, actions, next_observations, rewards, dones = \
+            self.sample_relabelled(batch_size)
+        observations = self._normalize_obs(observations, env)
+        next_observations = self._normalize_obs(next_observations, env)
         return DictReplayBufferSamples(
-            observations={key: self.to_torch(value) for key, value in obs.items()},
-            actions=self.to_torch(self.actions[batch_indices, env_indices]),
-            next_observations={key: self.to_torch(value) for key, value in next_obs.items()},
+            observations={key: self.to_torch(value) for key, value in observations.items()},
+            actions=self.to_torch(actions),
+            next_observations={key: self.to_torch(value)
+                               for key, value in next_observations.items()},
             dones=self.to_torch(dones).reshape(-1, 1),
-            rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
-        )
+            rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)))
 
 
 def set_noise_std(noise: ActionNoise, std: np.ndarray, noise_free_envs: int = 0) -> None:
@@ -325,9 +412,7 @@ def actor_layers(model: DDPG) -> tuple[list[tuple[np.ndarray, np.ndarray]], Inpu
     others = {type(layer).__name__ for layer in actor.mu if not isinstance(layer, th.nn.Linear)}
     if others != {"ReLU", "Tanh"}:
         raise ValueError(f"unsupported actor layers {sorted(others)} (expected ReLU and Tanh)")
-    extractor = actor.features_extractor
-    scaling = InputScaling(extension=1.0 / float(extractor.feature_scale[2]),
-                           error=extractor.error_scale, tolerance=extractor.tolerance_scale)
+    scaling = extractor_scaling(actor.features_extractor)
     return ([(layer.weight.detach().cpu().numpy().copy(), layer.bias.detach().cpu().numpy().copy())
              for layer in linears], scaling)
 

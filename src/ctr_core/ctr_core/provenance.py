@@ -48,13 +48,16 @@ def code_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
 
 def policy_provenance(folder: str | Path, metadata: dict[str, Any]) -> dict[str, Any]:
     """What identifies an exported policy: its actor's hash, and from its ``policy.json`` the
-    hash of the training config, the training seed and the commit it was trained at (None
-    where the export does not say)."""
+    hash of the training config (``source.config_sha256``, else the hash of the stored config),
+    the training seed and the commit it was trained at (None where the export does not say)."""
     source = metadata.get("source") or {}
     config = source.get("config")
+    config_sha256 = source.get("config_sha256")  # the training config's own hash
+    if config_sha256 is None and config is not None:  # an export that did not record it
+        config_sha256 = canonical_sha256(config)
     return {
         "actor_sha256": file_sha256(Path(folder) / "actor.safetensors"),
-        "train_config_sha256": None if config is None else canonical_sha256(config),
+        "train_config_sha256": config_sha256,
         "train_seed": None if config is None else config.get("seed"),
         "train_commit": source.get("git_commit"),
     }

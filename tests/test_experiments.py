@@ -1,0 +1,278 @@
+"""Declarative experiments: specs, the smoke spec end to end through a local Ray instance and
+through a cluster's address, resuming, provenance of rows and policies, and the results page
+generated from the rows."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ctr_core.provenance import file_sha256
+from ctr_training import report, runs
+from ctr_training.experiment import LOOPBACK_ONLY, expected_stages
+from ctr_training.spec import SpecError, load_spec, trial_id
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ROOT / "training" / "experiments"
+SMOKE = EXPERIMENTS / "smoke.yaml"
+BIN = Path(sys.executable).parent
+
+
+def _experiment(*arguments: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / "ctr-experiment"), *arguments], capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def smoke_results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The smoke spec run once through a local Ray instance."""
+    folder = tmp_path_factory.mktemp("smoke")
+    done = _experiment("run", str(SMOKE), "--results", str(folder / "results"),
+                       "--out", str(folder / "runs"))
+    assert done.returncode == 0, done.stdout + done.stderr
+    (folder / "first_run.log").write_text(done.stdout)
+    return folder
+
+
+def test_the_committed_specs_load_with_three_seeds_or_more() -> None:
+    specs = {path.stem: load_spec(path) for path in EXPERIMENTS.glob("*.yaml")}
+    assert set(specs) == {"paper", "shipped", "smoke"}
+    for name in ("paper", "shipped"):
+        assert len(specs[name].seeds) >= 3
+        # Selection has its own seed, not one the report uses.
+        report_seeds = {seed for evaluation in specs[name].evaluations
+                        for seed in evaluation.seeds}
+        assert specs[name].selection_seed not in report_seeds
+    assert {trial.name for trial in specs["paper"].trials} == {
+        f"{representation}_{curriculum}" for representation in ("ego", "proprio")
+        for curriculum in ("constant", "linear", "decay")} | {"ego_decay_robust"}
+    assert {trial.name for trial in specs["shipped"].trials} == {"ego_decay",
+                                                                 "ego_decay_robust"}
+    # The smoke spec goes through the shipped recipe's stages.
+    assert all(trial.fine_tune is not None for trial in specs["smoke"].trials)
+    for trial in specs["paper"].trials:
+        assert trial.train.resolved(0).total_steps == 500_000
+
+
+@pytest.mark.parametrize("text, message", [
+    ("trials: []\n", "non-empty list"),
+    ("trials: [{config: training/configs/paper/missing.yaml}]\n", "cannot read"),
+    ("seeds: [0, 0]\ntrials: [{config: training/configs/paper/ego_decay.yaml}]\n", "twice"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml}]\nsnapshot: 5\n",
+     "unknown key"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml, set: {env.nosie: paper}}]\n",
+     "nosie"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml}]\n"
+     "evaluations: [{stage: select}]\n", "not train, fine_tune or select"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml}]\n"
+     "evaluations: [{stage: circle, path: square}]\n", "path must be"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml}]\n"
+     "evaluations: [{stage: circle, path: circle, episodes: 3}]\n", "do not apply"),
+])
+def test_a_malformed_spec_is_refused_with_the_key_named(tmp_path: Path, text: str,
+                                                        message: str) -> None:
+    path = tmp_path / "training" / "experiments" / "bad.yaml"
+    path.parent.mkdir(parents=True)
+    path.write_text(text)
+    with pytest.raises(SpecError, match=message):
+        load_spec(path, root=ROOT)
+
+
+def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
+        smoke_results: Path) -> None:
+    spec = load_spec(SMOKE)
+    results = smoke_results / "results"
+    rows = runs.read_rows(results / "runs.csv")
+    log = (smoke_results / "first_run.log").read_text()
+    for trial in spec.trials:
+        for seed in spec.seeds:
+            name = trial_id(trial, seed)
+            for event in ("train: started", "fine_tune: started", "checkpoint at step",
+                          "select: snapshot at step", "exported to", "finished in"):
+                assert f"[{name}] {event}" in log, (name, event, log)
+            mine = [row for row in rows if row["trial"] == name]
+            stages = {(row["stage"], row["eval_seed"]) for row in mine}
+            assert expected_stages(spec) <= stages
+            assert {"train", "fine_tune"} <= {row["stage"] for row in mine}
+            policy = results / "experiments" / "smoke" / name / "policy"
+            metadata = json.loads((policy / "policy.json").read_text())
+            provenance = metadata["provenance"]
+            config_sha256 = trial.fine_tune.resolved(seed).sha256()
+            assert provenance["config_sha256"] == config_sha256
+            assert (provenance["experiment"], provenance["trial"]) == ("smoke", name)
+            selection = json.loads((policy.parent / "selection.json").read_text())
+            assert provenance["snapshot_step"] == selection["chosen_step"]
+            assert provenance["selection"]["seed"] == spec.selection_seed
+            chosen = min(selection["candidates"],
+                         key=lambda item: (item["mean_error_mm"], item["step"]))
+            assert chosen["step"] == selection["chosen_step"]
+            actor = file_sha256(policy / "actor.safetensors")
+            for row in mine:
+                assert len(row["commit"]) == 40 and row["dirty"] in ("True", "False")
+                if row["stage"] == "train":
+                    assert row["config_sha256"] == trial.train.resolved(seed).sha256()
+                    assert float(row["steps_per_s"]) > 0
+                else:
+                    assert row["config_sha256"] == config_sha256
+                if row["stage"] not in ("train", "fine_tune"):
+                    assert row["actor_sha256"] == actor and row["train_seed"] == str(seed)
+                    assert row["policy"].endswith(f"smoke/{name}/policy")
+            table2 = [row for row in mine if row["stage"] == "table2"][0]
+            assert table2["protocol"] == "random starts" and table2["episodes"] == "6"
+            assert (policy.parent / "train_eval.csv").is_file()
+            assert (policy.parent / "fine_tune_eval.csv").is_file()
+
+
+def test_a_spec_run_again_skips_done_trials_and_resumes_a_cut_one(smoke_results: Path
+                                                                  ) -> None:
+    results, out = smoke_results / "results", smoke_results / "runs"
+    again = _experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert "every trial is done" in again.stdout
+    rows_before = (results / "runs.csv").read_text()
+    # Cut seed 1 after its training: its selection, policy and evaluations are gone, and
+    # its evaluation rows were never written.
+    cut = "ego_decay-seed1"
+    for path in [out / cut / "selection.json", *sorted((out / cut / "evals").iterdir())]:
+        path.unlink()
+    for path in sorted((out / cut / "policy").iterdir()):
+        path.unlink()
+    (out / cut / "policy").rmdir()
+    kept = [line for line in rows_before.splitlines(keepends=True)
+            if f",{cut}," not in line or ",train," in line or ",fine_tune," in line]
+    (results / "runs.csv").write_text("".join(kept))
+    resumed = _experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
+    assert resumed.returncode == 0, resumed.stderr
+    assert "[ego_decay-seed0] done" in resumed.stdout
+    assert f"[{cut}] select: snapshot" in resumed.stdout
+    assert "started" not in resumed.stdout  # neither training stage ran again
+
+    # The same rows as the first time (but for the evaluations' wall time), none twice.
+    def figures(text: str) -> list[tuple]:
+        rows = csv.DictReader(text.splitlines())
+        return sorted(tuple(value for key, value in row.items() if key != "wall_s")
+                      for row in rows)
+
+    assert figures((results / "runs.csv").read_text()) == figures(rows_before)
+
+
+def test_the_report_is_generated_from_the_rows(smoke_results: Path, tmp_path: Path) -> None:
+    page = tmp_path / "README.md"
+    report.write_report(smoke_results / "results", page)
+    text = page.read_text()
+    assert "## Experiment `smoke`" in text and "(n=2)" in text
+    assert (tmp_path / "figures" / "smoke_curves.png").stat().st_size > 0
+    # Every figure of the smoke table comes from the rows: a changed row changes the page.
+    rows = runs.read_rows(smoke_results / "results" / "runs.csv")
+    errors = [float(row["mean_error_mm"]) for row in rows if row["stage"] == "table2"]
+    assert f"{sum(errors) / len(errors):.3f}" in text
+
+
+def test_the_committed_results_page_is_what_report_generates(tmp_path: Path) -> None:
+    results = ROOT / "training" / "results"
+    page = tmp_path / "README.md"
+    expected = report.render(results, page)
+    assert (results / "README.md").read_text() == expected, (
+        "training/results/README.md is stale: run .venv/bin/ctr-experiment report")
+
+
+def test_bootstrap_interval_brackets_the_mean_and_is_reproducible() -> None:
+    mean, low, high = report.bootstrap_interval([1.0, 2.0, 4.0])
+    assert low < mean < high and mean == pytest.approx(7 / 3)
+    assert report.bootstrap_interval([1.0, 2.0, 4.0]) == (mean, low, high)
+    assert report.bootstrap_interval([3.0]) == (3.0, 3.0, 3.0)
+    assert report.over_seeds([]) == "-"
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _listening_sockets(pids: set[int]) -> list[str]:
+    """The local addresses ``pids`` listen on (TCP, from ``ss``)."""
+    listing = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
+    return [line.split()[3] for line in listing.splitlines()
+            if any(f"pid={pid}," in line for pid in pids)]
+
+
+def _descendants(pid: int) -> set[int]:
+    children = set()
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":\t", 1) for line in status.read_text().splitlines()
+                          if ":\t" in line)
+        except (OSError, ValueError):
+            continue
+        if fields.get("PPid", "").strip() == str(pid):
+            child = int(status.parent.name)
+            children |= {child} | _descendants(child)
+    return children
+
+
+def test_the_smoke_spec_runs_on_a_cluster_through_its_address(tmp_path: Path) -> None:
+    """A head started with ``ray start --head`` on loopback, the smoke spec sent to it with
+    ``--address``, and the head stopped by its PID."""
+    port = _free_port()
+    environment = dict(os.environ, **LOOPBACK_ONLY)
+    head = subprocess.Popen(
+        [str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
+         "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
+         "--disable-usage-stats"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment,
+        cwd=tmp_path)
+    try:
+        for line in head.stdout:  # ready once it prints how to connect
+            if "ray status" in line or head.poll() is not None:
+                break
+        assert head.poll() is None, "ray start --head exited"
+        processes = _descendants(head.pid)
+        addresses = _listening_sockets(processes | {head.pid})
+        assert addresses and all("127.0.0.1" in address for address in addresses), addresses
+        done = _experiment("run", str(SMOKE), "--address", f"127.0.0.1:{port}",
+                           "--seeds", "1", "--results", str(tmp_path / "results"),
+                           "--out", str(tmp_path / "runs"))
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert f"(127.0.0.1:{port})" in done.stdout
+        rows = runs.read_rows(tmp_path / "results" / "runs.csv")
+        assert {row["trial"] for row in rows} == {"ego_decay-seed0"}
+        assert expected_stages(load_spec(SMOKE)) <= {(row["stage"], row["eval_seed"])
+                                                     for row in rows}
+    finally:
+        head.send_signal(signal.SIGTERM)
+        head.wait(60)
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{pid}").exists() for pid in processes) and \
+            time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in processes if Path(f"/proc/{pid}").exists()]
+
+
+def test_a_training_row_and_a_path_row_fill_the_runs_columns(tmp_path: Path) -> None:
+    summary = {"config_sha256": "c" * 64, "git_commit": "a" * 40, "git_dirty": False,
+               "seed": 2, "steps": 100, "wall_s": 3.0, "steps_per_s": 33.3}
+    row = runs.training_row(summary, tmp_path, "e", "t-seed2", "train")
+    path = tmp_path / "runs.csv"
+    runs.append_row(row, path)
+    record = {"points": 5, "steps_per_goal": 20, "approach_steps": 10, "path": "circle",
+              "noise": "paper", "mean_tracking_error_mm": 1.5,
+              "median_tracking_error_mm": 1.25, "wall_s": 2.0,
+              "provenance": {"commit": "b" * 40, "dirty": True, "eval_seed": 0,
+                             "actor_sha256": "d" * 64, "train_config_sha256": "c" * 64,
+                             "train_seed": 2}}
+    runs.append_row(runs.path_row(record, "e", "t-seed2", "circle_noisy"), path)
+    with open(path, newline="") as stream:
+        written = list(csv.DictReader(stream))
+    assert written[0]["steps_per_s"] == "33.3" and written[0]["protocol"].startswith("training")
+    assert written[1]["mean_error_mm"] == "1.5" and written[1]["episodes"] == "5"
+    assert "circle" in written[1]["protocol"] and written[1]["noise"] == "paper"

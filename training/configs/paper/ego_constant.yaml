@@ -1,0 +1,3 @@
+# Table II: egocentric joints, constant goal-tolerance curriculum (paper settings, DDPG + HER).
+base: ego_decay
+env.curriculum: constant
