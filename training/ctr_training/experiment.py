@@ -137,8 +137,9 @@ def _start_ray(address: str | None):
     import ray
 
     if address is None:
-        # A local instance on loopback only, with this machine's CPUs.
-        ray.init(num_cpus=os.cpu_count(), include_dashboard=False,
+        # A new local instance (not a cluster this machine may have started before), on
+        # loopback only, with this machine's CPUs.
+        ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False,
                  _node_ip_address="127.0.0.1", log_to_driver=False)
     else:
         ray.init(address=address, log_to_driver=False)
