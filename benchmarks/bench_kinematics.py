@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
 FIRST_CALL = (
     "import time; t = time.perf_counter(); import ctr_core; r = ctr_core.load_robot();"
@@ -57,7 +56,7 @@ def solve_rates(robot, rng: np.random.Generator, walk_steps: int, cold: int,
                 reference: int) -> dict:
     """Warm (continuation along a random walk), cold and batched solves per second, and the
     tip error and speed of the SciPy reference on ``reference`` of the cold configurations."""
-    from reference_model import reference_solve
+    from ctr_core.reference import reference_solve
 
     walk = random_walk(robot, rng, walk_steps)
     result = robot.forward(walk[0])

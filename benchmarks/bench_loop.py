@@ -22,14 +22,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from rosutil import NodeProcess, TopicProbe, executable  # noqa: E402  (test helpers)
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 
 def run(controller: str, seconds: float, settle: float, policy: str | None) -> dict:

@@ -46,10 +46,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ctr_ros_util.harness import (NodeProcess, TopicProbe, child_pids, executable, ros_env,
+                                  rss_kib)
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from rosutil import (NodeProcess, TopicProbe, child_pids, executable,  # noqa: E402
-                     ros_env, rss_kib)  # (test helpers)
 
 # joint_delta: the commands the sim applied (its /diagnostics counter), so that a probe that
 # falls behind cannot undercount them; joint_states and status: what the probe received.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ctr_core
-from reference_model import (
+from ctr_core.reference import (
     reference_equilibria,
     reference_hessian_min_eigenvalue,
     reference_solve,

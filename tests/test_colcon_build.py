@@ -21,7 +21,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from launch_standins import entities, load_launch_description
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, TopicProbe, goal_message, ros_env, wait_future
+from ctr_ros_util.harness import NodeProcess, TopicProbe, goal_message, ros_env, wait_future
 
 import ctr_core
 from ctr_interfaces.action import Reach

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -27,9 +28,10 @@ SMOKE = EXPERIMENTS / "smoke.yaml"
 BIN = Path(sys.executable).parent
 
 
-def _experiment(*arguments: str, timeout: float = 600) -> subprocess.CompletedProcess:
+def _experiment(*arguments: str, timeout: float = 600,
+                environment: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([str(BIN / "ctr-experiment"), *arguments], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT)
+                          text=True, timeout=timeout, cwd=ROOT, env=environment)
 
 
 @pytest.fixture(scope="module")
@@ -96,8 +98,9 @@ def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
     for trial in spec.trials:
         for seed in spec.seeds:
             name = trial_id(trial, seed)
-            for event in ("train: started", "fine_tune: started", "checkpoint at step",
-                          "select: snapshot at step", "exported to", "finished in"):
+            for event in ("train: started", "train: checkpoint at step", "fine_tune: started",
+                          "fine_tune: checkpoint at step", "select: snapshot at step",
+                          "exported to", "finished in"):
                 assert f"[{name}] {event}" in log, (name, event, log)
             mine = [row for row in rows if row["trial"] == name]
             stages = {(row["stage"], row["eval_seed"]) for row in mine}
@@ -224,7 +227,10 @@ def test_the_smoke_spec_runs_on_a_cluster_through_its_address(tmp_path: Path) ->
     """A head started with ``ray start --head`` on loopback, the smoke spec sent to it with
     ``--address``, and the head stopped by its PID."""
     port = _free_port()
-    environment = dict(os.environ, **LOOPBACK_ONLY)
+    # The head and the driver share a token (Ray's token authentication), as a cluster's
+    # nodes do; and the head listens on loopback only.
+    environment = dict(os.environ, **LOOPBACK_ONLY, RAY_AUTH_MODE="token",
+                       RAY_AUTH_TOKEN=secrets.token_hex(32))
     head = subprocess.Popen(
         [str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
          "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
@@ -241,7 +247,7 @@ def test_the_smoke_spec_runs_on_a_cluster_through_its_address(tmp_path: Path) ->
         assert addresses and all("127.0.0.1" in address for address in addresses), addresses
         done = _experiment("run", str(SMOKE), "--address", f"127.0.0.1:{port}",
                            "--seeds", "1", "--results", str(tmp_path / "results"),
-                           "--out", str(tmp_path / "runs"))
+                           "--out", str(tmp_path / "runs"), environment=environment)
         assert done.returncode == 0, done.stdout + done.stderr
         assert f"(127.0.0.1:{port})" in done.stdout
         rows = runs.read_rows(tmp_path / "results" / "runs.csv")

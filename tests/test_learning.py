@@ -60,6 +60,14 @@ def test_training_writes_model_summary_eval_and_checkpoint(smoke_run: Path) -> N
     assert (smoke_run / "model.zip").is_file()
     rows = (smoke_run / "eval.csv").read_text().strip().splitlines()
     assert rows[0].startswith("step,protocol,episodes,mean_error_mm,") and len(rows) == 3
+    # The curves give success at the final tolerance and at the one in force at each step.
+    import csv
+
+    schedule = GoalTolerance("linear", 0.020, 0.001, 2000)
+    for row in csv.DictReader(rows):
+        assert float(row["tolerance_in_force_mm"]) == pytest.approx(
+            schedule(int(row["step"])) * 1e3)
+        assert float(row["success_rate_at_tolerance"]) >= float(row["success_rate"])
     assert (smoke_run / "checkpoints" / "replay_buffer.pkl").is_file()
     assert json.loads((smoke_run / "checkpoints" / "meta.json").read_text())["steps"] == 600
     assert list((smoke_run / "logs").glob("events.out.tfevents.*"))
@@ -639,7 +647,7 @@ def test_goal_distance_limit_is_exported_loaded_and_overridden(smoke_run: Path,
     (limited / "policy.json").write_text(json.dumps({**metadata, "goal_distance_limit": "far"}))
     with pytest.raises(PolicyLoadError, match="goal distance limit"):
         PolicyRuntime.load(limited)
-    # evaluate.py applies and records it, and refuses a negative one.
+    # ctr-evaluate applies and records it, and refuses a negative one.
     out = tmp_path / "figures.json"
     assert evaluate.main(["--policy", str(plain), "--episodes", "2", "--goal-distance-limit",
                           "0.05", "--json", str(out)]) == 0
@@ -1284,7 +1292,7 @@ def test_the_shipped_policies_still_give_their_committed_regression_rows() -> No
     for row in rows:
         runtime = PolicyRuntime.load(row["policy"])
         assert runtime.provenance()["actor_sha256"] == row["actor_sha256"], (
-            f"{row['policy']} changed: record its rows again (evaluate.py --record)")
+            f"{row['policy']} changed: record its rows again (ctr-evaluate --record)")
         summary = evaluate.evaluate(row["policy"], int(row["episodes"]), int(row["eval_seed"]),
                                     None if row["noise"] == "none" else row["noise"],
                                     resample_start=row["protocol"] == "random starts")

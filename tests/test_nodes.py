@@ -17,7 +17,7 @@ from rosgraph_msgs.msg import Clock
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.time import Time
-from rosutil import NodeProcess, TopicProbe, executable, goal_message
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable, goal_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray

@@ -19,7 +19,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, TopicProbe, executable, goal_message, wait_future
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable, goal_message, wait_future
 
 import ctr_core
 from ctr_interfaces.action import Reach

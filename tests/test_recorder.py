@@ -38,7 +38,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
-from rosutil import NodeProcess, executable, ros_env, unused_domain_id
+from ctr_ros_util.harness import NodeProcess, executable, ros_env, unused_domain_id
 
 from ctr_bringup.bag_recovery import RecoveredTopic, scan_mcap
 from ctr_bringup.record import (BagRecorder, TypeResolutionError, find_definition_file,

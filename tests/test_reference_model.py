@@ -1,4 +1,4 @@
-"""Tests of the independent reference solver (tests/reference_model.py).
+"""Tests of the independent reference solver (ctr_core.reference).
 
 Closed forms (planar arcs) for the cases without torsional interaction, consistency checks
 (variational vs finite-difference Jacobian, conserved torque, a-priori bound, degree count) and
@@ -7,9 +7,7 @@ the agreement of the two stability tests (det dr/dx > 0 and the discretised Hess
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -17,23 +15,10 @@ import numpy as np
 import pytest
 import yaml
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-sys.path.insert(0, str(HERE))
+from ctr_core import reference as rm
+from ctr_core.description import description_from_mapping, load_description
 
-try:
-    from ctr_core.description import description_from_mapping, load_description
-except Exception:  # not on the path, or the package __init__ needs modules not written yet
-    _spec = importlib.util.spec_from_file_location(
-        "_reference_ctr_description", ROOT / "src" / "ctr_core" / "ctr_core" / "description.py"
-    )
-    _module = importlib.util.module_from_spec(_spec)
-    sys.modules[_spec.name] = _module
-    _spec.loader.exec_module(_module)
-    description_from_mapping = _module.description_from_mapping
-    load_description = _module.load_description
-
-import reference_model as rm  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 TABLE1 = ROOT / "src" / "ctr_core" / "ctr_core" / "robots" / "table1.yaml"
 

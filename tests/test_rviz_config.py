@@ -22,7 +22,7 @@ import pytest
 import yaml
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSCompatibility,
                        QoSProfile, ReliabilityPolicy, qos_check_compatible)
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 ROOT = Path(__file__).resolve().parents[1]
 BRINGUP = ROOT / "src" / "ctr_bringup"

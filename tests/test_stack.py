@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.joints import joints_from_named

@@ -1,4 +1,4 @@
-"""Path generators shared by follow_path.py and the trajectory node."""
+"""Path generators shared by ctr-follow-path and the trajectory node."""
 
 from __future__ import annotations
 

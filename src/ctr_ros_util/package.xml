@@ -3,13 +3,15 @@
 <package format="3">
   <name>ctr_ros_util</name>
   <version>0.1.0</version>
-  <description>What the CTR node packages share: the node entry point's life cycle (start-up errors, Ctrl-C, shutdown).</description>
+  <description>What the CTR node packages share: the node entry point's life cycle (start-up errors, Ctrl-C, shutdown); a process harness for their tests and benchmarks.</description>
   <maintainer email="ctr@example.com">CTR project</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ctr_core</exec_depend>
+  <!-- harness.py: goal_message builds geometry_msgs/PointStamped goals -->
+  <exec_depend>geometry_msgs</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

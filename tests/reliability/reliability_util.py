@@ -13,7 +13,7 @@ from typing import Iterator
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.observation import POLICY_INPUT_SIZE, InputScaling
@@ -50,7 +50,7 @@ def running_loop(policy_name: str = "policy", controller: str = "jacobian"
 def write_random_policy(folder: Path, *, representation: str = "egocentric",
                         robot: ctr_core.Robot | None = None, seed: int = 0,
                         hidden: tuple[int, ...] = (16, 16)) -> Path:
-    """An exported policy folder with random weights, written by ``training/export.py``'s
+    """An exported policy folder with random weights, written by ``ctr-export``'s
     :func:`write_policy` with :func:`policy_metadata` (the format a trained one has).
 
     :param folder: the policy folder to create

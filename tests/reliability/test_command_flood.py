@@ -15,7 +15,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
 from reliability_util import NOISE_FREE, counters, delta_message, position
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 from sensor_msgs.msg import JointState
 
 import ctr_core

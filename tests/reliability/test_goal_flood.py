@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.time import Time
 from reliability_util import RELIABLE, counters, cpu_seconds, reachable_goal, running_loop
-from rosutil import goal_message, rss_kib
+from ctr_ros_util.harness import goal_message, rss_kib
 
 from ctr_interfaces.msg import ControllerStatus
 

@@ -14,7 +14,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from reliability_util import (RELIABLE, position, reachable_goal, running_loop,
                               wait_for_publisher)
-from rosutil import NodeProcess, TopicProbe, goal_message
+from ctr_ros_util.harness import NodeProcess, TopicProbe, goal_message
 
 from ctr_interfaces.msg import ControllerStatus
 

@@ -11,7 +11,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.time import Time
 from reliability_util import CONTROLLERS, RELIABLE, position, reachable_goal, running_loop
-from rosutil import NodeProcess, TopicProbe
+from ctr_ros_util.harness import NodeProcess, TopicProbe
 
 import ctr_core
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from reliability_util import RELIABLE
 from rosbags.rosbag2 import Reader
-from rosutil import NodeProcess, TopicProbe, child_pids, executable, ros_env
+from ctr_ros_util.harness import NodeProcess, TopicProbe, child_pids, executable, ros_env
 
 from ctr_interfaces.msg import ControllerStatus
 

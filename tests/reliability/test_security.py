@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from reliability_util import write_random_policy
-from rosutil import ros_env
+from ctr_ros_util.harness import ros_env
 
 import ctr_core
 from ctr_core import trajectories

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped
 from reliability_util import DEFAULT_POLICY, NOISE_FREE, RELIABLE, reachable_goal
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_interfaces.msg import ControllerStatus, JointDelta

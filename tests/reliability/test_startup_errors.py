@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 from reliability_util import write_random_policy
-from rosutil import NodeProcess, TopicProbe, executable
+from ctr_ros_util.harness import NodeProcess, TopicProbe, executable
 
 import ctr_core
 from ctr_core.description import description_from_mapping

@@ -77,7 +77,7 @@ class TrainingConfig:
     :param algo: DDPG + HER settings
     :param scaling: input scaling of the networks
     :param eval: periodic evaluation settings
-    :param fine_tunes: the config whose runs this one goes on from (``train.py --init-from``),
+    :param fine_tunes: the config whose runs this one goes on from (``ctr-train --init-from``),
         or None for a run from scratch
     """
 
@@ -98,7 +98,7 @@ class TrainingConfig:
 
     def eval_env_kwargs(self) -> dict[str, Any]:
         """Evaluation at the final tolerance from the start, same noise, fresh start states,
-        the paper's goals, success judged on the measured tip (as ``evaluate.py`` and a robot
+        the paper's goals, success judged on the measured tip (as ``ctr-evaluate`` and a robot
         judge it)."""
         return dict(self.env, curriculum="constant", resample_start=True,
                     reward_on_true_tip=False)

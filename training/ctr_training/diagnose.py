@@ -1,11 +1,11 @@
-"""Where a reaching policy fails: the Table II episodes of ``evaluate.py``, one by one.
+"""Where a reaching policy fails: the Table II episodes of ``ctr-evaluate``, one by one.
 
     .venv/bin/ctr-diagnose --policy ego_decay \
         [--episodes 150] [--seed 0] [--noise paper] [--far-mm 15] [--low-z-mm 80] \
         [--model MODEL.zip --config RUN/config.yaml] [--restart-far] [--one-step N]
         [--json FILE]
 
-For each episode (same goals and starts as ``evaluate.py --seed S``): the final and the
+For each episode (same goals and starts as ``ctr-evaluate --seed S``): the final and the
 smallest error, the snaps, the goal and the final joints. The summary counts
 
 * **far** episodes (final error > ``--far-mm``), and how many of them have a goal within
@@ -33,7 +33,7 @@ robot is not about to succeed and which actions would reach the goal.
 
 With ``--restart-far`` it goes on from each far episode's last state (a copy of the env: the
 same equilibrium, the same goal) for up to ``RESTART_STEPS`` more steps, once with the
-model-based jacobian baseline (``evaluate.py --controller jacobian``) and once with the
+model-based jacobian baseline (``ctr-evaluate --controller jacobian``) and once with the
 policy: whether the goal can be reached from there at all, and whether the policy would
 reach it with more time. It also records the policy's mean action and mean |action| per
 joint over its last ``MOTION_WINDOW`` steps there (a large |action| with a mean near zero is a
@@ -405,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none",
-                        help="the noise-induced env, as evaluate.py --noise")
+                        help="the noise-induced env, as ctr-evaluate --noise")
     parser.add_argument("--far-mm", type=float, default=FAR_OFF_MM)
     parser.add_argument("--low-z-mm", type=float, default=80.0)
     parser.add_argument("--model", type=Path, help="the SB3 model.zip, to probe the critic")

@@ -13,7 +13,7 @@ setting gets the same goals. Error and ``success_rate`` are on the true tip;
 ``provenance`` gives the commit of the code (and whether it had uncommitted changes), the
 evaluation seed, and for a policy its actor's SHA-256 and its training config's hash, seed and
 commit. ``--record`` appends the figures and provenance as a row to
-``training/results/runs.csv`` (``runs.py``), labelled ``--experiment``, ``--trial`` and
+``training/results/runs.csv`` (``ctr_training.runs``), labelled ``--experiment``, ``--trial`` and
 ``--stage``.
 
 ``--controller jacobian`` runs the model-based baseline (``ctr_core.baseline``, damped least
@@ -21,7 +21,7 @@ squares on the model's Jacobian, as the policy node's ``controller:=jacobian``) 
 episodes instead, with the step bounds of the policy given (or the paper's, 10 substeps) and
 a 1 mm tolerance.
 
-``--action-scale F`` multiplies every action of the actor (as ``follow_path.py``'s): a
+``--action-scale F`` multiplies every action of the actor (as ``ctr-follow-path``'s): a
 diagnostic of whether a lower gain would settle more episodes, not a deployment setting.
 
 ``--goal-tolerance M`` judges success at M metres instead of the policy's own tolerance (the
@@ -29,7 +29,7 @@ env also shows M in the observation, as in training): Table II's 1 mm for a poli
 a tighter one.
 
 The figures also split the failed episodes by final error (``failures``): near misses, stalls
-and far-off episodes (``diagnose.py``'s 15 mm), with each band's share of the mean error.
+and far-off episodes (``ctr-diagnose``'s 15 mm), with each band's share of the mean error.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
 from ctr_core.settings import POLICY_RUNTIME
 from ctr_training.runs import RUNS_FILE, RunsFileError, append_row, check_file, evaluation_row
 
-# An episode that ends this far off (mm) is far off, here and in diagnose.py.
+# An episode that ends this far off (mm) is far off, here and in ctr_training.diagnose.
 FAR_OFF_MM = 15.0
 # Final errors (mm) that split the failed episodes into bands.
 FAILURE_BAND_EDGES_MM = (2.0, 5.0, FAR_OFF_MM)
@@ -87,7 +87,7 @@ def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
 
 def add_action_scale_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--action-scale F`` (default 1): every action of the actor times F, a diagnostic of
-    its gain (here and in ``follow_path.py``); F outside (0, 1], or nan, is a usage error."""
+    its gain (here and in ``ctr-follow-path``); F outside (0, 1], or nan, is a usage error."""
 
     def factor(text: str) -> float:
         value = float(text)

@@ -127,12 +127,13 @@ class Recorder:
 
 # Ray resolves a node address of 127.0.0.1 to the machine's external one, and its servers
 # then listen on every interface, unless this is off (it is named for the platforms where it
-# is off by default): a local instance stays on loopback.
+# is off by default): a local instance, or a driver joining a head on loopback, stays there.
 LOOPBACK_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost")
 
 
 def _start_ray(address: str | None):
-    if address is None:
+    if address is None or address.rpartition(":")[0] in LOOPBACK_HOSTS:
         os.environ.update(LOOPBACK_ONLY)
     import ray
 

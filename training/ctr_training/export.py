@@ -30,7 +30,7 @@ INIT_SOURCE = "init_from.json"
 
 
 def read_init_source(run_folder: Path) -> dict[str, Any] | None:
-    """What the run in ``run_folder`` was fine-tuned from (``train.py --init-from``), or None."""
+    """What the run in ``run_folder`` was fine-tuned from (``ctr-train --init-from``), or None."""
     path = run_folder / INIT_SOURCE
     return json.loads(path.read_text()) if path.is_file() else None
 

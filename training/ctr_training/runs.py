@@ -26,7 +26,7 @@ class RunsFileError(ValueError):
 
 def evaluation_row(summary: dict[str, Any], experiment: str, trial: str, stage: str,
                    wall_s: float) -> dict[str, Any]:
-    """The row of an ``evaluate.py`` summary (its figures and ``provenance``)."""
+    """The row of an ``ctr-evaluate`` summary (its figures and ``provenance``)."""
     provenance = summary["provenance"]
     return {
         "experiment": experiment, "trial": trial, "stage": stage,

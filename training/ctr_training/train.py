@@ -5,7 +5,7 @@
 
 Writes into ``--out`` (default ``training/runs/<config>-seed<S>``): TensorBoard and CSV logs,
 ``eval.csv`` (mean error and success rate vs step), ``best_policy/`` (the exported actor of
-the periodic evaluation with the lowest mean error so far, ready for ``evaluate.py`` and the
+the periodic evaluation with the lowest mean error so far, ready for ``ctr-evaluate`` and the
 policy node), ``checkpoints/`` (model and replay buffer, the latest only), and at the end
 ``model.zip`` and ``summary.json`` (steps, wall_s, steps_per_s). ``--resume DIR`` continues the
 run in DIR from its latest checkpoint.
@@ -132,7 +132,7 @@ def replace_folder(folder: Path, write: Callable[[Path], None]) -> None:
 
 class BestPolicyKeeper:
     """Exports the actor of each periodic evaluation whose mean error is the lowest so far
-    into ``folder`` (a policy folder, as ``export.py`` writes), so that a run whose later
+    into ``folder`` (a policy folder, as ``ctr-export`` writes), so that a run whose later
     evaluations get worse still ships its best. The choice is made on the run's own
     evaluation episodes (``eval`` seed), not on the Table II ones.
 

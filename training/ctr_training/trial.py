@@ -91,7 +91,9 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
     path = folder.parent / SELECT
     if path.is_file():
         return json.loads(path.read_text())
-    snapshots = sorted((folder / "snapshots").iterdir())
+    # Snapshot folders are named by their step; a cut-off may leave a staging folder beside.
+    snapshots = sorted(path for path in (folder / "snapshots").iterdir()
+                       if path.name.isdigit())
     if not snapshots:
         raise RuntimeError(f"{folder}: no snapshots to select from")
     candidates = []

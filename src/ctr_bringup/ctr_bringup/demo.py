@@ -6,7 +6,7 @@ the policy node with the shipped robust ego-decay policy (or ``policy:=NAME_OR_D
 ``controller:=jacobian``: every ``ctr_launch`` argument and override is passed on), the
 trajectory node on the default circle, and the recorder. Then it reads the bag back and
 computes the tracking error from ``/ctr/tip_pose_true`` against ``/ctr/goal``, as
-``training/follow_path.py`` does: for every goal, the true tip at the end of its period.
+``ctr-follow-path`` does: for every goal, the true tip at the end of its period.
 Goals issued during the first ``--settle`` seconds after the first command (the approach
 from full extension) are not counted. The last line printed is
 ``mean tracking error: X mm``; the bag, a desired-vs-achieved plot and ``summary.json`` are

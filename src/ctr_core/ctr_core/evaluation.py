@@ -29,7 +29,8 @@ def true_success(info: dict[str, Any]) -> bool:
 
 
 def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
-                 on_step: StepObserver | None = None) -> dict[str, float]:
+                 on_step: StepObserver | None = None,
+                 tolerance_in_force: float | None = None) -> dict[str, float]:
     """Roll out ``act(observation) -> action`` for whole episodes (until success on the
     measured tip, or the time limit) and summarise the final true errors (m), the success
     rate on the true tip (``success_rate``) and on the measured one (``measured_success_rate``:
@@ -42,6 +43,8 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
         (the env's), so every policy and noise setting gets the same goals
     :param on_step: called after every step with the episode index, the new observation, the
         step's info and whether the episode ended; the env still holds that state
+    :param tolerance_in_force: a training curriculum's tolerance delta(t) (m): the summary
+        also gives ``success_rate_at_tolerance``, the share of final true errors within it
     """
     errors, successes, measured_successes, steps = [], [], [], []
     observation, info = env.reset(seed=seed)
@@ -60,6 +63,9 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
         measured_successes.append(info["measured_error"] <= info["goal_tolerance"])
         steps.append(step)
     errors_mm = np.array(errors) * 1e3
+    at_tolerance = {} if tolerance_in_force is None else {
+        "tolerance_in_force_mm": float(tolerance_in_force * 1e3),
+        "success_rate_at_tolerance": float(np.mean(np.array(errors) <= tolerance_in_force))}
     return {
         "protocol": RANDOM_STARTS if env.unwrapped.resample_start else CONTINUING_STARTS,
         "episodes": int(episodes),
@@ -69,6 +75,7 @@ def run_episodes(env: gym.Env, act: Policy, episodes: int, seed: int,
         "success_rate": float(np.mean(successes)),
         "measured_success_rate": float(np.mean(measured_successes)),
         "mean_episode_steps": float(np.mean(steps)),
+        **at_tolerance,
     }
 
 
@@ -124,12 +131,13 @@ _EVAL_ENVS: dict[str, gym.Env] = {}
 
 def evaluate_actor(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputScaling,
                    env_kwargs: dict[str, Any], max_episode_steps: int, episodes: int,
-                   seed: int) -> dict[str, float]:
+                   seed: int, tolerance_in_force: float | None = None) -> dict[str, float]:
     """:func:`run_episodes` of a numpy actor (:func:`ctr_core.runtime.mlp_actions`) on a
     ``CTRReach-v0`` made from ``env_kwargs`` (kept for the next call in this process).
 
     :param layers: the actor's [(W, b), ...], input first
     :param scaling: its input scaling
+    :param tolerance_in_force: see :func:`run_episodes`
     """
     import ctr_core  # noqa: F401  (registers the env id in a worker process)
     from ctr_core.runtime import mlp_actions
@@ -140,7 +148,7 @@ def evaluate_actor(layers: list[tuple[np.ndarray, np.ndarray]], scaling: InputSc
                                    **env_kwargs)
     return run_episodes(_EVAL_ENVS[key],
                         lambda observation: mlp_actions(layers, scaling, observation),
-                        episodes, seed)
+                        episodes, seed, tolerance_in_force=tolerance_in_force)
 
 
 def _evaluation_worker(connection, parent: int, arguments: tuple) -> None:

@@ -403,7 +403,7 @@ class CurriculumCallback(BaseCallback):
 
 def actor_layers(model: DDPG) -> tuple[list[tuple[np.ndarray, np.ndarray]], InputScaling]:
     """The actor's linear layers [(W, b), ...] (input first) and its input scaling, as numpy
-    copies: what ``training/export.py`` writes and :func:`ctr_core.runtime.mlp_actions` runs.
+    copies: what ``ctr-export`` writes and :func:`ctr_core.runtime.mlp_actions` runs.
 
     :raises ValueError: the actor is not a ReLU MLP with a tanh output
     """
@@ -423,7 +423,9 @@ EvaluatedActor = Callable[[int, dict[str, float], list, InputScaling], None]
 
 class ReachEvalCallback(BaseCallback):
     """Periodic evaluation of the deterministic actor: mean final error and success rate vs
-    training step, logged to TensorBoard/CSV and appended to ``csv_path``.
+    training step (success at the final tolerance, and at the curriculum's tolerance in
+    force then, ``success_rate_at_tolerance``), logged to TensorBoard/CSV and appended to
+    ``csv_path``.
 
     The actor is evaluated as exported (numpy, :func:`ctr_core.runtime.mlp_actions`), on a
     copy of its weights taken at the evaluation step. With ``background``, the episodes run in
@@ -488,8 +490,10 @@ class ReachEvalCallback(BaseCallback):
         """Evaluate the actor as it is now; returns the summary, or None if it runs in the
         background."""
         layers, scaling = actor_layers(self.model)
+        # The curves show success at the final tolerance and at the one training is at.
+        in_force = float(self.training_env.get_attr("goal_tolerance", indices=[0])[0])
         arguments = (layers, scaling, self.env_kwargs, self.max_episode_steps, self.episodes,
-                     self.seed)
+                     self.seed, in_force)
         if self.background:
             # One worker at a time: one still running when the next is due is waited for.
             self._wait_for_pending()
@@ -501,7 +505,8 @@ class ReachEvalCallback(BaseCallback):
         return summary
 
     def _record(self, step: int, summary: dict[str, float], actor: tuple) -> None:
-        for key in ("mean_error_mm", "success_rate", "median_error_mm"):
+        for key in ("mean_error_mm", "success_rate", "median_error_mm",
+                    "success_rate_at_tolerance"):
             self.logger.record(f"eval/{key}", summary[key])
         new_file = not self.csv_path.exists()
         with self.csv_path.open("a", newline="") as handle:

@@ -2,9 +2,9 @@
 stable-baselines3 (safetensors weights + JSON metadata) and computes actions with numpy.
 
 An exported policy directory holds ``actor.safetensors`` and ``policy.json``; see
-``training/export.py``. The shipped policies are package data (``ctr_core/policies/<name>/``,
+``ctr-export``. The shipped policies are package data (``ctr_core/policies/<name>/``,
 installed to ``share/ctr_core/policies/<name>/`` by colcon), and every tool takes one by name:
-evaluate.py, follow_path.py and the ROS policy node all load through :class:`PolicyRuntime`.
+ctr-evaluate, ctr-follow-path and the ROS policy node all load through :class:`PolicyRuntime`.
 """
 
 from __future__ import annotations

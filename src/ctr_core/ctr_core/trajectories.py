@@ -130,7 +130,7 @@ def make_path(kind: PathKind | str, *, center=DEFAULT_CIRCLE_CENTER,
               radius: float = DEFAULT_CIRCLE_RADIUS, normal=DEFAULT_CIRCLE_NORMAL,
               start=DEFAULT_LINE_START, end=DEFAULT_LINE_END, n_points: int = DEFAULT_POINTS,
               waypoints_file: str | Path | None = None) -> np.ndarray:
-    """One entry point for the path types (used by follow_path.py and the trajectory node)."""
+    """One entry point for the path types (used by ctr-follow-path and the trajectory node)."""
     kind = PathKind(kind)
     if kind is PathKind.CIRCLE:
         return circle(center, radius, normal, n_points)

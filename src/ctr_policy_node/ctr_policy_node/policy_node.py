@@ -46,7 +46,7 @@ representation; otherwise the node exits at startup with one error line.
 
 A goal farther from the measured tip than the policy's goal distance limit (``policy.json``,
 or the ``goal_distance_limit`` parameter) is shown to the actor at that distance, in its
-direction, as in ``training/evaluate.py``.
+direction, as in ``ctr-evaluate``.
 """
 
 from __future__ import annotations

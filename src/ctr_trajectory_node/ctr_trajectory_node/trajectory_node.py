@@ -1,5 +1,5 @@
 """Streams tip goals along a circle, a line or CSV waypoints (the generators of
-``ctr_core.trajectories``, shared with ``training/follow_path.py``).
+``ctr_core.trajectories``, shared with ``ctr-follow-path``).
 
 The goals go out on ``/ctr/goal`` and the whole path on ``/ctr/desired_path``, both
 transient-local, so a controller or recorder that starts later still gets them. The goal

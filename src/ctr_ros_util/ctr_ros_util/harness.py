@@ -1,4 +1,5 @@
-"""Helpers for tests that start ROS nodes as separate processes.
+"""A harness for tests and benchmarks that start ROS nodes as separate processes and probe
+their topics.
 
 Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test run's
 ``ROS_DOMAIN_ID`` (the Makefile picks a random one; a random one is picked here otherwise), so

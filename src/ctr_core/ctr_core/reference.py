@@ -1,9 +1,10 @@
 """Independent, slow, high-accuracy reference solver for three-tube CTR kinematics.
 
-Used by the tests to verify the fast solver.  It deliberately shares no code with the rest of
-``ctr_core``: it only reads tube attributes from a description object (anything with a
-``tubes`` sequence whose items have ``precurvature``, ``straight_length``, ``curved_length``,
-``length``, ``bending_stiffness`` and ``torsional_stiffness``).
+Used by the tests and ``benchmarks/bench_kinematics.py`` to verify the fast solver.  It
+deliberately shares no code with the rest of ``ctr_core``: it only reads tube attributes from
+a description object (anything with a ``tubes`` sequence whose items have ``precurvature``,
+``straight_length``, ``curved_length``, ``length``, ``bending_stiffness`` and
+``torsional_stiffness``).
 
 Model (load free, torsionally compliant, geometrically exact; Rucker 2010 / Dupont 2010)
 ------------------------------------------------------------------------------------------
