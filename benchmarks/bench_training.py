@@ -4,9 +4,11 @@ commit's, with one trial and with several trials at once, all in the same run.
     .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
         [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline]
 
-Each (code, trials) case starts ``trials`` runs of the config together (seeds 0, 1, ...), each
-one process with one torch thread, into a temporary folder, evaluations and checkpoints at the
-config's cadence, as ``ctr-train`` runs them. The figures are each run's ``summary.json``
+It first times one 256 x 128 x 128 matrix product (the gradient step's largest, some twenty
+per step), which bounds what the machine can reach. Each (code, trials) case starts
+``trials`` runs of the config together (seeds 0, 1, ...), each one process with one torch
+thread, into a temporary folder, evaluations and checkpoints at the config's cadence, as
+``ctr-train`` runs them. The figures are each run's ``summary.json``
 ``steps_per_s`` and their sum. The baseline is ``--baseline``'s commit checked out into a
 temporary git worktree (its kernels compiled first, not timed), run with its own code. A full
 run (the default 500,000 steps) is what the target is stated for: later phases reset more
@@ -28,6 +30,22 @@ ROOT = Path(__file__).resolve().parents[1]
 # The last commit before the fused gradient step and the numpy HER sampler.
 BASELINE_COMMIT = "cbf529c"
 TARGET_STEPS_PER_S = 400.0
+
+
+def matmul_ms(rows: int = 256, width: int = 128, repeats: int = 2000) -> float:
+    """One float32 ``rows x width`` by ``width x width`` product on one torch thread (the
+    gradient step's largest, about twenty per step), the best of three rounds, in ms."""
+    import torch
+
+    torch.set_num_threads(1)
+    left, right = torch.randn(rows, width), torch.randn(width, width)
+    best = float("inf")
+    for _ in range(3):
+        started = time.perf_counter()
+        for _ in range(repeats):
+            left @ right
+        best = min(best, (time.perf_counter() - started) / repeats * 1e3)
+    return best
 
 
 def train_command(tree: Path) -> list[str]:
@@ -87,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.steps <= 0 or min(args.trials) <= 0:
         parser.error("--steps and --trials must be positive")
     config = args.config.resolve()
+    product = matmul_ms()
+    print(f"one 256 x 128 x 128 float32 product, one thread: {product:.3f} ms "
+          f"({2 * 256 * 128 * 128 / product / 1e6:.1f} GFLOP/s)", flush=True)
     with tempfile.TemporaryDirectory(prefix="bench-training-") as scratch:
         scratch = Path(scratch)
         trees = {"this tree": ROOT}

@@ -89,8 +89,6 @@ TRAINING_ONLY_CTR_CORE_MODULES = frozenset({
 DECLARED_WITHOUT_IMPORT = {
     ("ctr_interfaces", "rosidl_default_runtime"):
         "the generated message code loads the rosidl type support at run time",
-    ("ctr_core", "python3-scipy"):
-        "numba compiles np.linalg.solve in _solver.py against scipy.linalg.cython_lapack",
     ("ctr_bringup", "ctr_interfaces"):
         "record.py imports the recorded message classes by name (importlib)",
     ("ctr_bringup", "ctr_sim_node"): "launched as an executable, not imported",

@@ -10,7 +10,8 @@
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <!-- numba compiles the np.linalg calls of _solver.py against SciPy's LAPACK -->
+  <!-- numba compiles the np.linalg calls of _solver.py against SciPy's LAPACK; reference.py
+       (the independent reference solver) integrates and solves with SciPy -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- the plots of demo.py -->

@@ -10,8 +10,10 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ctr_core</exec_depend>
-  <!-- harness.py: goal_message builds geometry_msgs/PointStamped goals -->
+  <!-- harness.py: goal_message builds geometry_msgs/PointStamped goals; TopicProbe's
+       rates use numpy -->
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -59,7 +59,7 @@ from ctr_core.evaluation import run_episodes
 from ctr_core.runtime import PolicyRuntime, add_goal_distance_limit_option
 
 
-from ctr_training.evaluate import FAR_OFF_MM
+from ctr_training.evaluate import FAR_OFF_MM, add_policy_option
 
 PERTURBATION_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
 PERTURBATIONS_PER_STD = 60
@@ -399,9 +399,7 @@ def diagnose(policy: Path, episodes: int, seed: int, far_mm: float, low_z_mm: fl
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", required=True,
-                        help="a shipped policy's name (ego_decay, ego_decay_robust) or an "
-                             "exported policy folder")
+    add_policy_option(parser)
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", choices=["none", "paper"], default="none",

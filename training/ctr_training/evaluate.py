@@ -85,6 +85,15 @@ def failure_bands(errors_mm: np.ndarray, successes: np.ndarray) -> dict:
     }
 
 
+def add_policy_option(parser: argparse.ArgumentParser, required: bool = True,
+                      note: str = "") -> None:
+    """Add ``--policy``: a shipped policy's name or an exported policy folder, as the policy
+    node takes it."""
+    parser.add_argument("--policy", required=required,
+                        help="a shipped policy's name (ego_decay, ego_decay_robust) or an "
+                             f"exported policy folder{note}")
+
+
 def add_action_scale_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--action-scale F`` (default 1): every action of the actor times F, a diagnostic of
     its gain (here and in ``ctr-follow-path``); F outside (0, 1], or nan, is a usage error."""
@@ -183,9 +192,7 @@ def jacobian_policy(env, robot):
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", help="a shipped policy's name (ego_decay, "
-                        "ego_decay_robust) or an exported policy folder (required for "
-                        "the policy controller)")
+    add_policy_option(parser, required=False, note=" (required for the policy controller)")
     parser.add_argument("--controller", choices=["policy", "jacobian"], default="policy")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)

@@ -26,7 +26,7 @@ from ctr_core import trajectories
 from ctr_core.evaluation import follow_path
 from ctr_core.runtime import (PolicyLoadError, PolicyRuntime,
                               add_goal_distance_limit_option)
-from ctr_training.evaluate import add_action_scale_option
+from ctr_training.evaluate import add_action_scale_option, add_policy_option
 
 
 def point(text: str) -> tuple[float, float, float]:
@@ -94,9 +94,7 @@ def track(policy: str | Path, path: str, noise: str = "none", seed: int = 0,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", required=True,
-                        help="a shipped policy's name (ego_decay, ego_decay_robust) or an "
-                             "exported policy folder")
+    add_policy_option(parser)
     parser.add_argument("--path", choices=["line", "circle"], default="circle")
     parser.add_argument("--center", type=point, default=trajectories.DEFAULT_CIRCLE_CENTER)
     parser.add_argument("--radius", type=float, default=trajectories.DEFAULT_CIRCLE_RADIUS)

@@ -259,8 +259,9 @@ def read_curve(path: Path) -> dict[int, dict[str, float]]:
 
 
 def curves_section(results: Path, experiments: list[str], page: Path) -> list[str]:
-    """Figs. 4-5 style: mean final error (solid) and success rate (dashed) against training
-    step, the mean over seeds with a band from the lowest to the highest seed."""
+    """Figs. 4-5 style: mean final error (solid) and success rate (dashed; dotted at the
+    tolerance in force) against training step, the mean over seeds with a band from the
+    lowest to the highest seed."""
     lines = ["## Training curves", ""]
     drawn = False
     for experiment in experiments:
@@ -274,8 +275,9 @@ def curves_section(results: Path, experiments: list[str], page: Path) -> list[st
         plot_curves(curves, figure, experiment)
         lines += [f"![{experiment} training curves]({figure.relative_to(page.parent)})",
                   "", f"Experiment `{experiment}`, the first training stage of each trial "
-                  "(the periodic evaluations of its config: error solid, success dashed; "
-                  "mean over seeds, band from the lowest to the highest).", ""]
+                  "(the periodic evaluations of its config: error solid, success at 1 mm dashed "
+                  "and at the curriculum's tolerance in force dotted; mean over seeds, band "
+                  "from the lowest to the highest).", ""]
         drawn = True
     return lines if drawn else lines + ["No curves yet.", ""]
 
@@ -300,8 +302,10 @@ def plot_curves(curves: dict[str, list[dict[int, dict[str, float]]]], path: Path
         if not steps:
             continue
         color = f"C{index}"
-        for axes, column, style in ((error_axes, "mean_error_mm", "-"),
-                                    (success_axes, "success_rate", "--")):
+        columns = [(error_axes, "mean_error_mm", "-"), (success_axes, "success_rate", "--")]
+        if all("success_rate_at_tolerance" in curve[step] for curve in seeds for step in steps):
+            columns.append((success_axes, "success_rate_at_tolerance", ":"))
+        for axes, column, style in columns:
             values = np.array([[curve[step][column] for step in steps] for curve in seeds])
             axes.plot(steps, values.mean(0), style, color=color,
                       label=f"{group} (n={len(seeds)})" if column == "mean_error_mm" else None)
@@ -309,7 +313,7 @@ def plot_curves(curves: dict[str, list[dict[int, dict[str, float]]]], path: Path
     error_axes.set_xlabel("training step")
     error_axes.set_ylabel("mean error (mm), solid")
     error_axes.set_yscale("log")
-    success_axes.set_ylabel("success rate, dashed")
+    success_axes.set_ylabel("success at 1 mm, dashed; at the tolerance in force, dotted")
     success_axes.set_ylim(0, 1)
     error_axes.legend(loc="upper right", fontsize="small")
     error_axes.set_title(title)
