@@ -87,12 +87,14 @@ def trial_group(trial: str) -> str:
 
 class Rows:
     """The rows of a runs file, looked up by experiment, trial group and stage; a trial
-    evaluated twice on the same stage counts once, with its latest row."""
+    evaluated twice the same way (stage, seed, noise, protocol, episodes) counts once, with
+    its latest row."""
 
     def __init__(self, rows: list[dict[str, str]]) -> None:
         latest: dict[tuple, dict[str, str]] = {}
         for row in rows:
-            latest[(row["experiment"], row["trial"], row["stage"], row["eval_seed"])] = row
+            latest[tuple(row[key] for key in ("experiment", "trial", "stage", "eval_seed",
+                                              "noise", "protocol", "episodes"))] = row
         self.rows = list(latest.values())
 
     def select(self, experiment: str, group: str | None = None, stage: str | None = None
