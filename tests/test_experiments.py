@@ -115,6 +115,7 @@ def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
             selection = json.loads((policy.parent / "selection.json").read_text())
             assert provenance["snapshot_step"] == selection["chosen_step"]
             assert provenance["selection"]["seed"] == spec.selection_seed
+            assert provenance["selection"]["noise"] == "none"  # as the trial trained
             chosen = min(selection["candidates"],
                          key=lambda item: (item["mean_error_mm"], item["step"]))
             assert chosen["step"] == selection["chosen_step"]

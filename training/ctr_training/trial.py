@@ -84,8 +84,8 @@ def train_stage(stage: TrainingStage, seed: int, steps: int | None, folder: Path
 
 def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
     """Evaluate every snapshot of the run in ``folder`` on the selection episodes (Table II's
-    protocol) and pick the lowest mean error (the earliest of a tie); cached in
-    ``selection.json`` beside the run."""
+    protocol, under the sensor noise the run trained with) and pick the lowest mean error
+    (the earliest of a tie); cached in ``selection.json`` beside the run."""
     from ctr_training.evaluate import evaluate
 
     path = folder.parent / SELECT
@@ -96,9 +96,13 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
                        if path.name.isdigit())
     if not snapshots:
         raise RuntimeError(f"{folder}: no snapshots to select from")
+    # Selected under the sensor noise it was trained with: a robust policy for a noisy robot.
+    from ctr_core.runtime import METADATA_FILE
+
+    noise = json.loads((snapshots[0] / METADATA_FILE).read_text()).get("trained_noise")
     candidates = []
     for snapshot in snapshots:
-        summary = evaluate(snapshot, spec.selection_episodes, spec.selection_seed, None)
+        summary = evaluate(snapshot, spec.selection_episodes, spec.selection_seed, noise)
         candidates.append({"step": int(snapshot.name), "folder": str(snapshot),
                            "mean_error_mm": summary["mean_error_mm"],
                            "success_rate": summary["success_rate"],
@@ -108,6 +112,7 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
                                                     candidate["step"]))
     selection = {"rule": "lowest mean error on the selection episodes (earliest on a tie)",
                  "seed": spec.selection_seed, "episodes": spec.selection_episodes,
+                 "noise": noise or "none",
                  "protocol": chosen["summary"]["protocol"], "run": folder.name,
                  "chosen_step": chosen["step"], "chosen_folder": chosen["folder"],
                  "candidates": [{key: value for key, value in candidate.items()
@@ -137,7 +142,8 @@ def export_policy(trial_folder: Path, selection: dict[str, Any], experiment: str
         "config_sha256": metadata["source"]["config_sha256"],
         "experiment": experiment, "trial": trial,
         "snapshot_step": selection["chosen_step"],
-        "selection": {key: selection[key] for key in ("rule", "seed", "episodes", "protocol")}
+        "selection": {key: selection[key] for key in ("rule", "seed", "episodes", "protocol",
+                                                      "noise") if key in selection}
         | {"mean_error_mm": selection["chosen_summary"]["mean_error_mm"],
            "success_rate": selection["chosen_summary"]["success_rate"]},
     }
