@@ -156,17 +156,12 @@ class BestPolicyKeeper:
     def __call__(self, step: int, summary: dict[str, float], layers, scaling) -> None:
         if not summary["mean_error_mm"] < self.best_mean_error_mm:
             return
-        from ctr_training.export import run_policy_metadata, write_policy
-
         source = {"run": str(self.folder.parent), "steps": int(step),
                   "selected_by": (f"lowest mean error of the periodic evaluations "
                                   f"({self.config.eval['episodes']} episodes, seed "
                                   f"{self.config.eval['seed']})"),
                   "evaluation": dict(summary)}
-        if self.init_source is not None:
-            source["init_from"] = self.init_source
-        metadata = run_policy_metadata(self.config, layers, scaling, source)
-        replace_folder(self.folder, lambda staging: write_policy(staging, layers, metadata))
+        write_run_policy(self.folder, self.config, layers, scaling, source, self.init_source)
         self.best_mean_error_mm = float(summary["mean_error_mm"])
 
 
@@ -206,20 +201,27 @@ def init_from_run(model, source_run: Path, with_buffer: bool) -> dict[str, Any]:
             "replay_buffer": bool(with_buffer)}
 
 
+def write_run_policy(folder: Path, config: TrainingConfig, layers, scaling,
+                     source: dict[str, Any], init_source: dict[str, Any] | None) -> None:
+    """Write a run's actor into the policy folder ``folder`` (atomically), its ``source``
+    with where a fine-tune started (``init_source``, if any)."""
+    from ctr_training.export import run_policy_metadata, write_policy
+
+    if init_source is not None:
+        source = dict(source, init_from=init_source)
+    metadata = run_policy_metadata(config, layers, scaling, source)
+    replace_folder(folder, lambda staging: write_policy(staging, layers, metadata))
+
+
 def write_snapshot(model, config: TrainingConfig, out: Path) -> Path:
     """Export the actor as it is now into ``out/snapshots/<step>/``; returns the folder."""
     from ctr_core.learning import actor_layers
-    from ctr_training.export import run_policy_metadata, write_policy
 
     step = int(model.num_timesteps)
     layers, scaling = actor_layers(model)
-    source = {"run": str(out), "steps": step, "snapshot": True}
-    init_source = read_init_source(out)
-    if init_source is not None:
-        source["init_from"] = init_source
     folder = out / SNAPSHOTS / f"{step:09d}"
-    metadata = run_policy_metadata(config, layers, scaling, source)
-    replace_folder(folder, lambda staging: write_policy(staging, layers, metadata))
+    write_run_policy(folder, config, layers, scaling,
+                     {"run": str(out), "steps": step, "snapshot": True}, read_init_source(out))
     return folder
 
 

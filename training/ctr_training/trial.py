@@ -188,22 +188,22 @@ def run_trial(spec: Spec, trial: Trial, seed: int, folder: Path, steps: int | No
     name = trial_id(trial, seed)
     folder.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    trained = train_stage(trial.train, seed, steps, folder / TRAIN,
-                          None if trial.fine_tune else spec.snapshot_every, None, threads,
-                          report)
-    report({"event": "row", "row": runs.training_row(trained, folder / TRAIN, spec.name,
-                                                     name, TRAIN)})
-    report({"event": "file", "name": f"{TRAIN}_eval.csv",
-            "text": _text(folder / TRAIN / "eval.csv")})
-    last = folder / TRAIN
+
+    def trained(stage: TrainingStage, stage_name: str, snapshot_every: int | None,
+                init_from: Path | None) -> Path:
+        """Run one training stage; send back its row and its curve."""
+        run = folder / stage_name
+        summary = train_stage(stage, seed, steps, run, snapshot_every, init_from, threads,
+                              report)
+        report({"event": "row", "row": runs.training_row(summary, run, spec.name, name,
+                                                         stage_name)})
+        report({"event": "file", "name": f"{stage_name}_eval.csv",
+                "text": _text(run / "eval.csv")})
+        return run
+
+    last = trained(trial.train, TRAIN, None if trial.fine_tune else spec.snapshot_every, None)
     if trial.fine_tune is not None:
-        tuned = train_stage(trial.fine_tune, seed, steps, folder / FINE_TUNE,
-                            spec.snapshot_every, folder / TRAIN, threads, report)
-        report({"event": "row", "row": runs.training_row(tuned, folder / FINE_TUNE, spec.name,
-                                                         name, FINE_TUNE)})
-        report({"event": "file", "name": f"{FINE_TUNE}_eval.csv",
-                "text": _text(folder / FINE_TUNE / "eval.csv")})
-        last = folder / FINE_TUNE
+        last = trained(trial.fine_tune, FINE_TUNE, spec.snapshot_every, last)
     selection = select_snapshot(last, spec, report)
     policy = export_policy(folder, selection, spec.name, name)
     # The chosen snapshot's actor is the exported one: its row is the policy's selection row.

@@ -138,6 +138,8 @@ class HerDDPG(DDPG):
         actor_target, critic_target = self.actor_target.mu, self.critic_target.q_networks[0]
         actor_parameters = list(self.actor.parameters())
         critic_parameters = list(self.critic.parameters())
+        actor_target_parameters = list(self.actor_target.parameters())
+        critic_target_parameters = list(self.critic_target.parameters())
         lowest = -1.0 / (1.0 - self.gamma)
         actor_losses, critic_losses = [], []
         for _ in range(gradient_steps):
@@ -164,10 +166,8 @@ class HerDDPG(DDPG):
             critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())
             with th.no_grad():
-                th._foreach_lerp_(list(self.critic_target.parameters()), critic_parameters,
-                                  self.tau)
-                th._foreach_lerp_(list(self.actor_target.parameters()), actor_parameters,
-                                  self.tau)
+                th._foreach_lerp_(critic_target_parameters, critic_parameters, self.tau)
+                th._foreach_lerp_(actor_target_parameters, actor_parameters, self.tau)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_loss", float(th.stack(actor_losses).mean()))
         self.logger.record("train/critic_loss", float(th.stack(critic_losses).mean()))
