@@ -116,7 +116,7 @@ $(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
 # --- everyday targets ---------------------------------------------------------------------
 # ROS_DOMAIN_ID: a random one per run unless given, so parallel runs do not see each other.
 test: setup
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q tests
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q --durations=20 tests
 
 # The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) in
 # lockstep for 45 s of sim time; prints `mean tracking error: X mm` last, the same on every run.

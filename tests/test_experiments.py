@@ -283,3 +283,21 @@ def test_a_training_row_and_a_path_row_fill_the_runs_columns(tmp_path: Path) -> 
     assert written[0]["steps_per_s"] == "33.3" and written[0]["protocol"].startswith("training")
     assert written[1]["mean_error_mm"] == "1.5" and written[1]["episodes"] == "5"
     assert "circle" in written[1]["protocol"] and written[1]["noise"] == "paper"
+
+
+def test_the_run_profile_reads_a_trials_training_logs(smoke_results: Path) -> None:
+    """``benchmarks/profile_run.py`` on the smoke trials' training runs: every phase and the
+    whole run, with the steps the run trained."""
+    train = [smoke_results / "runs" / f"ego_decay-seed{seed}" / "train" for seed in (0, 1)]
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_run.py"),
+                           *map(str, train), "--phase", "500"], capture_output=True,
+                          text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("whole run") == 2 and "summed" in done.stdout
+    steps = {int(line.split(" for ")[1].split()[0]) for line in done.stdout.splitlines()
+             if "whole run" in line}
+    # SB3 logs from its first finished episodes to the last step of the 1,200.
+    assert all(0 < count <= 1200 for count in steps), done.stdout
+    refused = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_run.py"),
+                              str(smoke_results)], capture_output=True, text=True, timeout=60)
+    assert refused.returncode != 0 and "progress.csv" in refused.stderr

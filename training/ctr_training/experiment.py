@@ -42,6 +42,7 @@ from ctr_training.spec import Spec, SpecError, Trial, load_spec, trial_id
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 RESULTS = REPOSITORY / "training" / "results"
+QUEUE_WAIT_S = 5.0
 EXPERIMENTS = "experiments"
 
 
@@ -212,8 +213,14 @@ def run(args: argparse.Namespace) -> int:
                 folder = out / trial_id(trial, seed)
                 pending[task.remote(spec, trial, seed, str(folder), args.steps, queue)] = \
                     trial_id(trial, seed)
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+            # Block on the queue, not on the tasks: a row is written as soon as it arrives, and
+            # an idle driver makes one call per QUEUE_WAIT_S instead of several a second.
+            try:
+                recorder.handle(queue.get(block=True, timeout=QUEUE_WAIT_S))
+            except Empty:
+                pass
             drain()
+            ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
             for reference in ready:
                 name = pending.pop(reference)
                 try:
