@@ -1174,16 +1174,17 @@ def test_diagnose_one_step_probe_reports_each_offset(
 def test_plot_curves_keeps_the_last_row_of_a_re_evaluated_step(tmp_path: Path) -> None:
     from ctr_training import plot_curves
 
-    header = "step,episodes,mean_error_mm,error_var_mm2,median_error_mm,success_rate,"
+    header = "step,protocol,episodes,mean_error_mm,error_var_mm2,median_error_mm,success_rate,"
     run = tmp_path / "run"
     run.mkdir()
     # cut off after 40k, resumed from the 20k checkpoint: 40k is evaluated twice
     (run / "eval.csv").write_text(header + "mean_episode_steps\n"
-                                  "20000,10,9.0,1.0,8.0,0.1,100\n"
-                                  "40000,10,7.0,1.0,6.0,0.2,90\n"
-                                  "40000,10,5.0,1.0,4.0,0.3,80\n"
-                                  "60000,10,3.0,1.0,2.0,0.4,70\n")
+                                  "20000,random starts,10,9.0,1.0,8.0,0.1,100\n"
+                                  "40000,random starts,10,7.0,1.0,6.0,0.2,90\n"
+                                  "40000,random starts,10,5.0,1.0,4.0,0.3,80\n"
+                                  "60000,random starts,10,3.0,1.0,2.0,0.4,70\n")
     columns = plot_curves.read_eval(run)
+    assert "protocol" not in columns
     assert columns["step"] == [20000.0, 40000.0, 60000.0]
     assert columns["mean_error_mm"] == [9.0, 5.0, 3.0]
     assert columns["success_rate"] == [0.1, 0.3, 0.4]

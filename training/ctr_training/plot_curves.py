@@ -19,8 +19,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 
 
+# Columns of eval.csv that are not figures (the evaluation protocol's name).
+TEXT_COLUMNS = ("protocol",)
+
+
 def read_eval(run: Path) -> dict[str, list[float]]:
-    """Columns of ``run/eval.csv`` as floats, one row per step in step order.
+    """Columns of ``run/eval.csv`` as floats (but :data:`TEXT_COLUMNS`), one row per step in
+    step order.
 
     A resumed run evaluates again a step it had evaluated before it was cut off; the later
     row wins, being the one the run went on from.
@@ -37,7 +42,8 @@ def read_eval(run: Path) -> dict[str, list[float]]:
         raise ValueError(f"{path}: no evaluation rows")
     try:
         by_step = {float(row["step"]): row for row in rows}
-        return {key: [float(by_step[step][key]) for step in sorted(by_step)] for key in rows[0]}
+        return {key: [float(by_step[step][key]) for step in sorted(by_step)] for key in rows[0]
+                if key not in TEXT_COLUMNS}
     except (KeyError, TypeError, ValueError) as error:
         raise ValueError(f"{path}: not an evaluation table: {error!r}") from None
 
