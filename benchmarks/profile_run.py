@@ -21,28 +21,33 @@ import csv
 import math
 from pathlib import Path
 
+from ctr_training.plot_curves import read_eval
+
 
 def _float(value: str | None) -> float:
     return float(value) if value not in (None, "") else math.nan
 
 
 def progress(run: Path) -> list[dict[str, float]]:
-    """SB3's log rows as (steps, elapsed_s, episode length, tolerance), elapsed made
-    continuous over resumed sessions (each session's clock starts again at zero)."""
+    """SB3's log rows as (steps, elapsed_s, episode length, tolerance). A resumed session
+    restarts SB3's clock and goes on from its checkpoint: the rows it redoes are dropped
+    (the later ones win, as in the curves) and its clock continues the kept ones'."""
     path = run / "logs" / "progress.csv"
     if not path.is_file():
         raise SystemExit(f"{run}: no logs/progress.csv (is it a ctr-train output folder?)")
-    rows, offset, last = [], 0.0, 0.0
+    rows, offset, clock = [], 0.0, 0.0
     with open(path, newline="") as stream:
         for row in csv.DictReader(stream):
             steps, elapsed = _float(row.get("time/total_timesteps")), _float(
                 row.get("time/time_elapsed"))
             if math.isnan(steps) or math.isnan(elapsed):
                 continue
-            if elapsed + offset < last:  # a resumed session's clock
-                offset = last
-            last = elapsed + offset
-            rows.append({"steps": steps, "elapsed_s": last,
+            if elapsed < clock:  # a resumed session
+                while rows and rows[-1]["steps"] >= steps:
+                    rows.pop()
+                offset = rows[-1]["elapsed_s"] if rows else 0.0
+            clock = elapsed
+            rows.append({"steps": steps, "elapsed_s": elapsed + offset,
                          "episode_steps": _float(row.get("rollout/ep_len_mean")),
                          "tolerance_mm": _float(row.get("curriculum/goal_tolerance_mm"))})
     if len(rows) < 2:
@@ -51,13 +56,13 @@ def progress(run: Path) -> list[dict[str, float]]:
 
 
 def evaluation_steps(run: Path) -> list[tuple[float, float]]:
-    """(training step, env steps the evaluation ran) for each training-time evaluation."""
-    path = run / "eval.csv"
-    if not path.is_file():
+    """(training step, env steps the evaluation ran) for each training-time evaluation, a
+    step evaluated again after a resume counted once (:func:`read_eval`)."""
+    if not (run / "eval.csv").is_file():
         return []
-    with open(path, newline="") as stream:
-        return [(float(row["step"]), float(row["episodes"]) * float(row["mean_episode_steps"]))
-                for row in csv.DictReader(stream) if row.get("mean_episode_steps")]
+    curve = read_eval(run)
+    return [(step, episodes * length) for step, episodes, length
+            in zip(curve["step"], curve["episodes"], curve["mean_episode_steps"])]
 
 
 def phases(rows: list[dict[str, float]], evaluations: list[tuple[float, float]],
@@ -65,11 +70,11 @@ def phases(rows: list[dict[str, float]], evaluations: list[tuple[float, float]],
     """Per phase of ``phase`` env steps: its speed, mean episode length, last tolerance and
     evaluation env steps, from the log rows nearest its ends."""
     found = []
-    start = rows[0]
+    start, inside = rows[0], []
     for row in rows[1:]:
+        inside.append(row)
         if row["steps"] < (start["steps"] // phase + 1) * phase and row is not rows[-1]:
             continue
-        inside = [r for r in rows if start["steps"] < r["steps"] <= row["steps"]]
         lengths = [r["episode_steps"] for r in inside if not math.isnan(r["episode_steps"])]
         tolerances = [r["tolerance_mm"] for r in inside if not math.isnan(r["tolerance_mm"])]
         found.append({
@@ -82,8 +87,13 @@ def phases(rows: list[dict[str, float]], evaluations: list[tuple[float, float]],
             "evaluation_steps": sum(steps for at, steps in evaluations
                                     if start["steps"] < at <= row["steps"]),
         })
-        start = row
+        start, inside = row, []
     return found
+
+
+def whole_run(found: list[dict[str, float]]) -> tuple[float, float]:
+    """(steps, wall seconds) from the first phase's start to the last one's end."""
+    return found[-1]["to"] - found[0]["from"], found[-1]["ended_s"] - found[0]["started_s"]
 
 
 def show(run: Path, found: list[dict[str, float]]) -> None:
@@ -94,8 +104,7 @@ def show(run: Path, found: list[dict[str, float]]) -> None:
         print(f"{phase['from']:>8.0f}-{phase['to']:<8.0f} {phase['steps_per_s']:>11.1f} "
               f"{phase['episode_steps']:>11.1f} {phase['tolerance_mm']:>12.2f} "
               f"{phase['evaluation_steps']:>10.0f}")
-    steps = found[-1]["to"] - found[0]["from"]
-    wall = found[-1]["ended_s"] - found[0]["started_s"]
+    steps, wall = whole_run(found)
     evaluated = sum(phase["evaluation_steps"] for phase in found)
     print(f"{'whole run':>17} {steps / wall:>11.1f}   {wall:.0f} s for {steps:.0f} steps; "
           f"evaluations ran {evaluated:.0f} env steps ({evaluated / steps:.0%} of training's)")
@@ -112,8 +121,7 @@ def main() -> int:
     for run, found in every.items():
         show(run, found)
     if len(every) > 1:  # trials run at once: what the machine did in all
-        total = sum((found[-1]["to"] - found[0]["from"])
-                    / (found[-1]["ended_s"] - found[0]["started_s"]) for found in every.values())
+        total = sum(steps / wall for steps, wall in map(whole_run, every.values()))
         print(f"\nthe runs' whole-run speeds summed: {total:.1f} env steps/s")
     return 0
 

@@ -301,3 +301,19 @@ def test_the_run_profile_reads_a_trials_training_logs(smoke_results: Path) -> No
     refused = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_run.py"),
                               str(smoke_results)], capture_output=True, text=True, timeout=60)
     assert refused.returncode != 0 and "progress.csv" in refused.stderr
+
+
+def test_the_run_profile_drops_the_steps_a_resumed_session_redid(tmp_path: Path) -> None:
+    """A run cut at step 300 and resumed from its checkpoint at 200: SB3's clock restarts,
+    the redone steps count once, and the resumed session's time follows the kept rows'."""
+    run = tmp_path / "run"
+    (run / "logs").mkdir(parents=True)
+    (run / "logs" / "progress.csv").write_text(
+        "time/total_timesteps,time/time_elapsed,rollout/ep_len_mean\n"
+        "100,10,50\n200,20,50\n300,30,50\n250,5,50\n400,20,50\n")
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_run.py"),
+                           str(run), "--phase", "100"], capture_output=True, text=True,
+                          timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    whole = [line for line in done.stdout.splitlines() if "whole run" in line]
+    assert whole and whole[0].split()[2:7] == ["10.0", "30", "s", "for", "300"], done.stdout
