@@ -2,9 +2,10 @@
 their topics.
 
 Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test run's
-``ROS_DOMAIN_ID`` (the Makefile picks a random one; a random one is picked here otherwise), so
-parallel runs never see each other. Tests wait for log lines or for matching, never on sleeps
-alone.
+``ROS_DOMAIN_ID``: the one the environment names (the Makefile picks a random one) if no
+participant on this machine uses it, else a free one, held by this process until it exits
+(:func:`session_domain_id`), so parallel runs never see each other. Tests wait for log lines or
+for matching, never on sleeps alone.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import random
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -20,7 +22,6 @@ import time
 from pathlib import Path
 
 VENV_BIN = Path(sys.executable).parent
-_DOMAIN_ID = os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 100))
 
 
 def rss_kib(pid: int) -> int:
@@ -49,7 +50,7 @@ def ros_env(**extra: str) -> dict[str, str]:
     env = dict(os.environ)
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = _DOMAIN_ID
+    env["ROS_DOMAIN_ID"] = session_domain_id()
     env["PYTHONUNBUFFERED"] = "1"
     env.update(extra)
     return env
@@ -66,16 +67,31 @@ def executable(name: str) -> str:
 # RTPS default port mapping (PB 7400, DG 250): domain d owns the 250 ports from 7400 + 250 d.
 RTPS_PORT_BASE = 7400
 RTPS_DOMAIN_GAIN = 250
+# The domain's last port, which a participant would take only as the 120th on the machine:
+# a run holds it bound to mark the domain as its own. Binding is atomic, so two runs that
+# start together cannot take one domain, and every run's domain_in_use sees it.
+RESERVATION_PORT_OFFSET = RTPS_DOMAIN_GAIN - 1
+DOMAIN_IDS = range(1, 101)  # above 101, a domain's ports reach Linux's ephemeral range
+
+_reservations: dict[int, socket.socket] = {}
+_session_domain: str | None = None
+
+
+def _domain_ports(domain_id: int) -> range:
+    low = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    return range(low, low + RTPS_DOMAIN_GAIN)
 
 
 def domain_in_use(domain_id: int) -> bool:
-    """Whether a DDS participant on this machine has bound a UDP port of ``domain_id``.
+    """Whether a DDS participant, or another run's reservation, on this machine has bound a UDP
+    port of ``domain_id`` (this process's own reservation does not count).
 
     Fast DDS binds its unicast ports in the domain's range also with
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so this sees the nodes of other test runs and
     nodes left running by an interrupted one (any user, this network namespace).
     """
-    low = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    ports = _domain_ports(domain_id)
+    own = ports[RESERVATION_PORT_OFFSET] if domain_id in _reservations else None
     for table in ("/proc/net/udp", "/proc/net/udp6"):
         try:
             rows = Path(table).read_text().splitlines()[1:]
@@ -83,23 +99,62 @@ def domain_in_use(domain_id: int) -> bool:
             continue  # no IPv6, or not Linux: nothing known to be in use there
         for row in rows:
             port = int(row.split()[1].rsplit(":", 1)[1], 16)
-            if low <= port < low + RTPS_DOMAIN_GAIN:
+            if port in ports and port != own:
                 return True
     return False
 
 
-def unused_domain_id(preferred: str = _DOMAIN_ID) -> str:
-    """``preferred`` (this run's domain) if no participant uses it, else a free one in 1-100.
+def _reserve(domain_id: int) -> bool:
+    """Bind ``domain_id``'s reservation port for this process; False if it is taken."""
+    if domain_id in _reservations:
+        return True
+    if domain_in_use(domain_id):
+        return False
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        holder.bind(("127.0.0.1", _domain_ports(domain_id)[RESERVATION_PORT_OFFSET]))
+    except OSError:  # another run reserved it since domain_in_use looked
+        holder.close()
+        return False
+    _reservations[domain_id] = holder
+    return True
 
-    For tests that must see no foreign node at all (a recorder of every ``/ctr/`` topic).
-    Pass the result as ``ROS_DOMAIN_ID`` to :func:`ros_env` and :class:`NodeProcess`.
-    """
-    if not domain_in_use(int(preferred)):
+
+def _reserve_free_domain(preferred: str) -> str:
+    """``preferred`` if it is a domain id that no other participant uses, else a random free
+    one; reserved for this process until it exits."""
+    if preferred.isdigit() and int(preferred) in DOMAIN_IDS and _reserve(int(preferred)):
         return preferred
-    free = [domain for domain in range(1, 101) if not domain_in_use(domain)]
-    if not free:
-        raise RuntimeError("every ROS_DOMAIN_ID from 1 to 100 is in use on this machine")
-    return str(random.choice(free))
+    free = [domain for domain in DOMAIN_IDS if not domain_in_use(domain)]
+    random.shuffle(free)
+    for domain in free:
+        if _reserve(domain):
+            return str(domain)
+    raise RuntimeError(f"every ROS_DOMAIN_ID from {DOMAIN_IDS.start} to {DOMAIN_IDS.stop - 1} "
+                       f"is in use on this machine")
+
+
+def session_domain_id() -> str:
+    """This run's ``ROS_DOMAIN_ID``, reserved on first use: the environment's if no other
+    participant uses it, else a free one. It is written to ``os.environ`` too, so that every
+    process the run starts inherits it."""
+    global _session_domain
+    if _session_domain is None:
+        requested = os.environ.get("ROS_DOMAIN_ID") or str(random.choice(DOMAIN_IDS))
+        _session_domain = _reserve_free_domain(requested)
+        os.environ["ROS_DOMAIN_ID"] = _session_domain
+    return _session_domain
+
+
+def unused_domain_id() -> str:
+    """A domain in which no participant runs now: this run's domain if none does, else a free
+    one (reserved too). For tests that must see no node at all but their own (a recorder of
+    every ``/ctr/`` topic). Pass it as ``ROS_DOMAIN_ID`` to :func:`ros_env` and
+    :class:`NodeProcess`."""
+    session = session_domain_id()
+    if not domain_in_use(int(session)):
+        return session
+    return _reserve_free_domain(str(random.choice(DOMAIN_IDS)))
 
 
 class NodeProcess:

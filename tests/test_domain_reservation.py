@@ -1,0 +1,43 @@
+"""A test run's ROS domain is its own: the harness reserves it (a bound port in the domain's
+range) before any node starts, and another run that asks for it, or starts at the same moment
+asking for the same one, gets a different one."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from ctr_ros_util.harness import DOMAIN_IDS, domain_in_use, ros_env, session_domain_id
+
+# A run that reserves its domain, prints it and holds it until its stdin closes.
+HOLDER = ("import sys; from ctr_ros_util.harness import session_domain_id; "
+          "print(session_domain_id(), flush=True); sys.stdin.read()")
+
+
+def _holders(requested: str, count: int) -> list[str]:
+    """The domains that ``count`` runs started together, each asking for ``requested``, hold
+    at once."""
+    runs = [subprocess.Popen([sys.executable, "-c", HOLDER], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True,
+                             env=ros_env(ROS_DOMAIN_ID=requested)) for _ in range(count)]
+    try:
+        return [run.stdout.readline().strip() for run in runs]
+    finally:
+        for run in runs:
+            run.communicate(timeout=30)
+
+
+def test_another_run_asking_for_this_runs_domain_gets_another() -> None:
+    ours = session_domain_id()
+    assert domain_in_use(int(ours)) is False  # this process's own reservation does not count
+    (theirs,) = _holders(ours, 1)
+    assert theirs != ours and int(theirs) in DOMAIN_IDS
+    assert ros_env()["ROS_DOMAIN_ID"] == ours
+
+
+def test_runs_started_together_on_a_free_domain_get_one_each() -> None:
+    free = next(str(domain) for domain in DOMAIN_IDS
+                if domain != int(session_domain_id()) and not domain_in_use(domain))
+    domains = _holders(free, 3)
+    assert free in domains  # a free domain that is asked for is the one given
+    assert len(set(domains)) == 3
