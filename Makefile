@@ -114,9 +114,12 @@ $(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
 	@touch $@
 
 # --- everyday targets ---------------------------------------------------------------------
-# ROS_DOMAIN_ID: a random one per run unless given, so parallel runs do not see each other.
+# Two pytest-xdist workers, each test file on one (its module fixtures, a colcon workspace or
+# a Ray instance, are built once). ROS_DOMAIN_ID: a random one unless given; each worker
+# reserves a free domain of its own (the given one if free), so no two runs see each other.
 test: setup
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q --durations=20 tests
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q -n 2 --dist loadfile \
+		--durations=20 tests
 
 # The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) in
 # lockstep for 45 s of sim time; prints `mean tracking error: X mm` last, the same on every run.

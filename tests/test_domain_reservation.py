@@ -29,10 +29,18 @@ def _holders(requested: str, count: int) -> list[str]:
 
 def test_another_run_asking_for_this_runs_domain_gets_another() -> None:
     ours = session_domain_id()
-    assert domain_in_use(int(ours)) is False  # this process's own reservation does not count
     (theirs,) = _holders(ours, 1)
     assert theirs != ours and int(theirs) in DOMAIN_IDS
     assert ros_env()["ROS_DOMAIN_ID"] == ours
+
+
+def test_a_runs_own_reservation_does_not_mark_its_domain_in_use() -> None:
+    # So that unused_domain_id gives a run its own domain while none of its nodes is up.
+    check = ("from ctr_ros_util.harness import domain_in_use, session_domain_id; "
+             "print(domain_in_use(int(session_domain_id())))")
+    run = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True,
+                         env=ros_env(), timeout=30)
+    assert run.stdout.strip() == "False", run.stderr
 
 
 def test_runs_started_together_on_a_free_domain_get_one_each() -> None:
