@@ -8,7 +8,6 @@ rate of the deterministic actor against the training step, from each run's ``eva
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
 from pathlib import Path
@@ -18,34 +17,20 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 
-
-# Columns of eval.csv that are not figures (the evaluation protocol's name).
-TEXT_COLUMNS = ("protocol",)
+from ctr_core.evaluation import read_eval_log  # noqa: E402
 
 
 def read_eval(run: Path) -> dict[str, list[float]]:
-    """Columns of ``run/eval.csv`` as floats (but :data:`TEXT_COLUMNS`), one row per step in
-    step order.
+    """The columns of ``run/eval.csv`` (:func:`ctr_core.evaluation.read_eval_log`: a step
+    evaluated again keeps its last row) that every row has, the step first.
 
-    A resumed run evaluates again a step it had evaluated before it was cut off; the later
-    row wins, being the one the run went on from.
-
-    :raises ValueError: missing or empty file
+    :raises ValueError: missing or empty file, or not an eval log
     """
-    path = run / "eval.csv"
-    try:
-        with path.open(newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as error:
-        raise ValueError(f"{path}: {error}") from None
-    if not rows:
-        raise ValueError(f"{path}: no evaluation rows")
-    try:
-        by_step = {float(row["step"]): row for row in rows}
-        return {key: [float(by_step[step][key]) for step in sorted(by_step)] for key in rows[0]
-                if key not in TEXT_COLUMNS}
-    except (KeyError, TypeError, ValueError) as error:
-        raise ValueError(f"{path}: not an evaluation table: {error!r}") from None
+    curve = read_eval_log(run / "eval.csv")
+    rows = list(curve.values())
+    shared = [key for key in rows[0] if all(key in row for row in rows)]
+    return {"step": [float(step) for step in curve],
+            **{key: [row[key] for row in rows] for key in shared}}
 
 
 LEGEND_COLUMNS = 3

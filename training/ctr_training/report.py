@@ -10,7 +10,6 @@ ablation configs from their own comments and settings, with their rows' figures.
 
 from __future__ import annotations
 
-import csv
 import re
 from collections import defaultdict
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Iterable
 
 import numpy as np
 
+from ctr_core.evaluation import read_eval_log
 from ctr_training import runs
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -249,17 +249,6 @@ def release_section(rows: Rows) -> list[str]:
     return lines + [""]
 
 
-def read_curve(path: Path) -> dict[int, dict[str, float]]:
-    """step -> the figures of a training curve (``eval.csv``); a step evaluated again keeps
-    its last row."""
-    curve = {}
-    with open(path, newline="") as stream:
-        for row in csv.DictReader(stream):
-            curve[int(row["step"])] = {key: float(value) for key, value in row.items()
-                                       if key not in ("step", "protocol") and value != ""}
-    return curve
-
-
 def curves_section(results: Path, experiments: list[str], page: Path) -> list[str]:
     """Figs. 4-5 style: mean final error (solid) and success rate (dashed; dotted at the
     tolerance in force) against training step, the mean over seeds with a band from the
@@ -270,7 +259,7 @@ def curves_section(results: Path, experiments: list[str], page: Path) -> list[st
         folder = results / runs_experiments() / experiment
         curves = defaultdict(list)
         for path in sorted(folder.glob("*/train_eval.csv")):
-            curves[trial_group(path.parent.name)].append(read_curve(path))
+            curves[trial_group(path.parent.name)].append(read_eval_log(path))
         if not curves:
             continue
         figure = page.parent / FIGURES / f"{experiment}_curves.png"

@@ -3,8 +3,10 @@ following with the goal advanced on a clock (Figs. 7-8). No torch or SB3 needed.
 
 from __future__ import annotations
 
+import csv
 import multiprocessing
 import os
+from pathlib import Path
 from typing import Any, Callable
 
 import gymnasium as gym
@@ -20,6 +22,36 @@ StepObserver = Callable[[int, dict[str, np.ndarray], dict[str, Any], bool], None
 # The start protocols of the reaching evaluation, named in every summary.
 RANDOM_STARTS = "random starts"  # Table II as the paper: each episode from sampled joints
 CONTINUING_STARTS = "continuing starts"  # each episode where the previous one ended
+
+
+# Fields of a summary that are not figures.
+TEXT_FIELDS = ("protocol",)
+
+
+def read_eval_log(path: Path) -> dict[int, dict[str, float]]:
+    """The rows of a training run's eval log (``eval.csv``: a summary of
+    :func:`run_episodes` per training step), as step -> its figures, in step order; the text
+    fields and empty cells are left out.
+
+    A run resumed from a checkpoint evaluates again the steps after it; the later row wins,
+    being the one the run went on from.
+
+    :raises ValueError: missing or empty file, or not an eval log
+    """
+    try:
+        with open(path, newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except OSError as error:
+        raise ValueError(f"{path}: {error}") from None
+    if not rows:
+        raise ValueError(f"{path}: no evaluation rows")
+    try:
+        curve = {int(row["step"]): {key: float(value) for key, value in row.items()
+                                    if key not in ("step", *TEXT_FIELDS) and value}
+                 for row in rows}
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not an eval log: {error!r}") from None
+    return dict(sorted(curve.items()))
 
 
 def true_success(info: dict[str, Any]) -> bool:
