@@ -1,7 +1,7 @@
 """How far the exploration noise of a training config moves the tip in one step.
 
     .venv/bin/python -m ctr_training.exploration_noise \
-        --config training/configs/ego_decay_annealed.yaml [--scales 0.1 0.05] \
+        --config training/configs/ablations/ego_decay_annealed.yaml [--scales 0.1 0.05] \
         [--samples 150] [--seed 0] [--json FILE]
 
 For each scale of the config's ``action_noise_std`` (the ``tolerance`` schedule multiplies it

@@ -1,6 +1,6 @@
 """Train DDPG + HER on CTRReach-v0 from a YAML config, with checkpoints that resume.
 
-    .venv/bin/ctr-train --config training/configs/ego_decay.yaml \
+    .venv/bin/ctr-train --config training/configs/paper/ego_decay.yaml \
         [--steps N] [--out DIR] [--resume DIR] [--seed S]
 
 Writes into ``--out`` (default ``training/runs/<config>-seed<S>``): TensorBoard and CSV logs,
