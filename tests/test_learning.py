@@ -759,6 +759,7 @@ def test_noise_free_envs_act_with_the_deterministic_actor_in_learn(tmp_path: Pat
 
 def test_overlapped_training_runs_every_gradient_step_while_the_envs_step(
         tmp_path: Path) -> None:
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import configure
 
     from ctr_core.learning import OverlappedVecEnv
@@ -781,8 +782,21 @@ def test_overlapped_training_runs_every_gradient_step_while_the_envs_step(
             run(gradient_steps, batch_size)
 
         model._gradient_steps_now = recorded
-        model.learn(total_timesteps=300)
+
+        class UpdatesAtTheEnd(BaseCallback):
+            """The updates the model has run when training ends (what the final checkpoint
+            saves)."""
+
+            def _on_step(self) -> bool:
+                return True
+
+            def _on_training_end(self) -> None:
+                self.updates = self.model._n_updates
+
+        at_the_end = UpdatesAtTheEnd()
+        model.learn(total_timesteps=300, callback=at_the_end)
         counts[subprocess] = model._n_updates
+        assert at_the_end.updates == model._n_updates
         if subprocess:
             # Every update but the one left at the end ran while the workers were stepping.
             assert all(waiting for _, waiting in while_waiting[:-1]) and not while_waiting[-1][1]

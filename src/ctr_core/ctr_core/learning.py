@@ -81,7 +81,8 @@ class HerDDPG(DDPG):
 
     Given an :class:`OverlappedVecEnv`, the gradient steps SB3 asks for after each env step are
     run during the next env step instead (the same updates on the same data; the action of
-    that step comes from the actor one update earlier). ``learn`` runs any left at its end.
+    that step comes from the actor one update earlier). The steps after the last env step
+    run before the callbacks see the end of training.
 
     :param action_l2: weight of the mean squared (normalised) action in the actor loss; keeps
         the actor out of tanh saturation, where DDPG otherwise settles on bang-bang actions
@@ -116,9 +117,13 @@ class HerDDPG(DDPG):
             self._gradient_steps_now(pending, self.batch_size)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        if isinstance(self.env, OverlappedVecEnv) and self.env.while_stepping is not None:
+        # The last call's steps run now, before the callbacks' end of training (the final
+        # checkpoint and evaluation): no env step follows to overlap them with.
+        if (isinstance(self.env, OverlappedVecEnv) and self.env.while_stepping is not None
+                and self.num_timesteps < self._total_timesteps):
             self._pending_gradient_steps += gradient_steps  # run while the envs next step
         else:
+            self._run_pending_gradient_steps()
             self._gradient_steps_now(gradient_steps, batch_size)
 
     def _excluded_save_params(self) -> list[str]:

@@ -262,11 +262,12 @@ class TopicProbe:
         self.messages: dict[str, list] = {}
         self.times: dict[str, list[float]] = {}
         self._lock = threading.Condition()
+        self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        while self.context.ok():
+        while self.context.ok() and not self._stopping.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
             except Exception:  # shutdown while spinning
@@ -355,8 +356,14 @@ class TopicProbe:
         return self
 
     def __exit__(self, *exc_info) -> None:
-        self.context.try_shutdown()
+        # The node is destroyed before the context: a context shut down alone leaves the DDS
+        # participant up, and every later probe of this process would still see its
+        # publishers and subscriptions in the graph.
+        self._stopping.set()
         self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
 
 
 def goal_message(point, frame_id: str = "ctr_base"):
