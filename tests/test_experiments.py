@@ -1,45 +1,31 @@
-"""Declarative experiments: specs, the smoke spec end to end through a local Ray instance and
-through a cluster's address, resuming, provenance of rows and policies, and the results page
-generated from the rows."""
+"""Declarative experiments: specs, the smoke spec end to end through a local Ray instance,
+resuming, provenance of rows and policies, and the results page generated from the rows (the
+cluster path: test_experiments_cluster.py)."""
 
 from __future__ import annotations
 
 import csv
 import json
-import os
-import secrets
-import signal
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from experiment_util import EXPERIMENTS, ROOT, SMOKE, experiment
+
 from ctr_core.provenance import file_sha256
 from ctr_training import report, runs
-from ctr_training.experiment import LOOPBACK_ONLY, expected_stages
+from ctr_training.experiment import expected_stages
 from ctr_training.spec import SpecError, load_spec, trial_id
-
-ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = ROOT / "training" / "experiments"
-SMOKE = EXPERIMENTS / "smoke.yaml"
-BIN = Path(sys.executable).parent
-
-
-def _experiment(*arguments: str, timeout: float = 600,
-                environment: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(BIN / "ctr-experiment"), *arguments], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, env=environment)
 
 
 @pytest.fixture(scope="module")
 def smoke_results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The smoke spec run once through a local Ray instance."""
     folder = tmp_path_factory.mktemp("smoke")
-    done = _experiment("run", str(SMOKE), "--results", str(folder / "results"),
-                       "--out", str(folder / "runs"))
+    done = experiment("run", str(SMOKE), "--results", str(folder / "results"),
+                      "--out", str(folder / "runs"))
     assert done.returncode == 0, done.stdout + done.stderr
     (folder / "first_run.log").write_text(done.stdout)
     return folder
@@ -139,7 +125,7 @@ def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
 def test_a_spec_run_again_skips_done_trials_and_resumes_a_cut_one(smoke_results: Path
                                                                   ) -> None:
     results, out = smoke_results / "results", smoke_results / "runs"
-    again = _experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
+    again = experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
     assert again.returncode == 0, again.stderr
     assert "every trial is done" in again.stdout
     rows_before = (results / "runs.csv").read_text()
@@ -154,7 +140,7 @@ def test_a_spec_run_again_skips_done_trials_and_resumes_a_cut_one(smoke_results:
     kept = [line for line in rows_before.splitlines(keepends=True)
             if f",{cut}," not in line or ",train," in line or ",fine_tune," in line]
     (results / "runs.csv").write_text("".join(kept))
-    resumed = _experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
+    resumed = experiment("run", str(SMOKE), "--results", str(results), "--out", str(out))
     assert resumed.returncode == 0, resumed.stderr
     assert "[ego_decay-seed0] done" in resumed.stdout
     assert f"[{cut}] select: snapshot" in resumed.stdout
@@ -195,74 +181,6 @@ def test_bootstrap_interval_brackets_the_mean_and_is_reproducible() -> None:
     assert report.bootstrap_interval([1.0, 2.0, 4.0]) == (mean, low, high)
     assert report.bootstrap_interval([3.0]) == (3.0, 3.0, 3.0)
     assert report.over_seeds([]) == "-"
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def _listening_sockets(pids: set[int]) -> list[str]:
-    """The local addresses ``pids`` listen on (TCP, from ``ss``)."""
-    listing = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
-    return [line.split()[3] for line in listing.splitlines()
-            if any(f"pid={pid}," in line for pid in pids)]
-
-
-def _descendants(pid: int) -> set[int]:
-    children = set()
-    for status in Path("/proc").glob("[0-9]*/status"):
-        try:
-            fields = dict(line.split(":\t", 1) for line in status.read_text().splitlines()
-                          if ":\t" in line)
-        except (OSError, ValueError):
-            continue
-        if fields.get("PPid", "").strip() == str(pid):
-            child = int(status.parent.name)
-            children |= {child} | _descendants(child)
-    return children
-
-
-def test_the_smoke_spec_runs_on_a_cluster_through_its_address(tmp_path: Path) -> None:
-    """A head started with ``ray start --head`` on loopback, the smoke spec sent to it with
-    ``--address``, and the head stopped by its PID."""
-    port = _free_port()
-    # The head and the driver share a token (Ray's token authentication), as a cluster's
-    # nodes do; and the head listens on loopback only.
-    environment = dict(os.environ, **LOOPBACK_ONLY, RAY_AUTH_MODE="token",
-                       RAY_AUTH_TOKEN=secrets.token_hex(32))
-    head = subprocess.Popen(
-        [str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
-         "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
-         "--disable-usage-stats"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment,
-        cwd=tmp_path)
-    try:
-        for line in head.stdout:  # ready once it prints how to connect
-            if "ray status" in line or head.poll() is not None:
-                break
-        assert head.poll() is None, "ray start --head exited"
-        processes = _descendants(head.pid)
-        addresses = _listening_sockets(processes | {head.pid})
-        assert addresses and all("127.0.0.1" in address for address in addresses), addresses
-        done = _experiment("run", str(SMOKE), "--address", f"127.0.0.1:{port}",
-                           "--seeds", "1", "--results", str(tmp_path / "results"),
-                           "--out", str(tmp_path / "runs"), environment=environment)
-        assert done.returncode == 0, done.stdout + done.stderr
-        assert f"(127.0.0.1:{port})" in done.stdout
-        rows = runs.read_rows(tmp_path / "results" / "runs.csv")
-        assert {row["trial"] for row in rows} == {"ego_decay-seed0"}
-        assert expected_stages(load_spec(SMOKE)) <= {(row["stage"], row["eval_seed"])
-                                                     for row in rows}
-    finally:
-        head.send_signal(signal.SIGTERM)
-        head.wait(60)
-    deadline = time.monotonic() + 30
-    while any(Path(f"/proc/{pid}").exists() for pid in processes) and \
-            time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not [pid for pid in processes if Path(f"/proc/{pid}").exists()]
 
 
 def test_a_training_row_and_a_path_row_fill_the_runs_columns(tmp_path: Path) -> None:
