@@ -114,11 +114,12 @@ $(STAMPS)/ctr_%: src/ctr_%/setup.py src/ctr_%/setup.cfg src/ctr_%/package.xml \
 	@touch $@
 
 # --- everyday targets ---------------------------------------------------------------------
-# Two pytest-xdist workers, each test file on one (its module fixtures, a colcon workspace or
-# a Ray instance, are built once). ROS_DOMAIN_ID: a random one unless given; each worker
-# reserves a free domain of its own (the given one if free), so no two runs see each other.
+# Two pytest-xdist workers, each test file (or test class) on one, so that its fixtures (a
+# colcon workspace, a Ray instance) are built once. ROS_DOMAIN_ID: a random one unless given;
+# each worker reserves a free domain of its own (the given one if free), so that no two runs
+# see each other.
 test: setup
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q -n 2 --dist loadfile \
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((RANDOM % 100 + 1))} $(VPY) -m pytest -q -n 2 --dist loadscope \
 		--durations=20 tests
 
 # The closed loop (sim with the paper's noise, shipped robust policy, circle, recorder) in

@@ -4,10 +4,11 @@ colcon also installs what ament needs on top of a plain Python package: the amen
 marker, package.xml and the shipped policies under ``share/ctr_core``, which ``pip install``
 ignores (there the policies come as package data). After a colcon install, the model's numba
 kernels are compiled into the installed copy's cache, so that the first node to start does not
-spend a minute compiling them.
+spend a minute compiling them (a cache the source tree has is copied, and only loaded).
 """
 
 import os
+import shutil
 import subprocess
 import sys
 from glob import glob
@@ -29,10 +30,23 @@ def policy_data_files() -> list[tuple[str, list[str]]]:
 
 class InstallAndCompileKernels(install):
     """``setup.py install`` (what colcon runs), then ``python -m ctr_core.kernels`` on the
-    installed copy: numba caches compiled kernels beside their source, per install tree."""
+    installed copy: numba caches compiled kernels beside their source, per install tree.
+
+    A cache the source tree already has (``make setup`` compiles one) is copied first. The
+    installed sources keep their modification times, which is what numba checks a cache
+    against, so the installed copy loads it instead of compiling for a minute; a cache of
+    other sources is ignored by numba and compiled anew.
+    """
 
     def run(self) -> None:
         super().run()
+        source_cache = os.path.join(PACKAGE_NAME, "__pycache__")
+        installed_cache = os.path.join(self.install_lib, PACKAGE_NAME, "__pycache__")
+        cached = sorted(glob(os.path.join(source_cache, "*.nb[ic]")))
+        if cached:
+            os.makedirs(installed_cache, exist_ok=True)
+            for path in cached:
+                shutil.copy2(path, installed_cache)
         # From the install folder: `-m` puts the working directory first on sys.path, and
         # colcon runs this from the source folder, whose copy must not be the one compiled.
         compiled = subprocess.run([sys.executable, "-m", f"{PACKAGE_NAME}.kernels"],
