@@ -175,6 +175,16 @@ def test_the_committed_results_page_is_what_report_generates(tmp_path: Path) -> 
         "training/results/README.md is stale: run .venv/bin/ctr-experiment report")
 
 
+def test_an_ablations_summary_is_the_first_sentence_of_its_comment() -> None:
+    comment = ["# Tuned: the noise annealed (std x tolerance / 20 mm, i.e. 0.05 x at 1 mm,",
+               "# e.g. 0.03 mm) instead of floored. More on it.", "# Why: a reason.",
+               "base: ../paper/ego_decay"]
+    assert report.ablation_summary(comment) == (
+        "Tuned: the noise annealed (std x tolerance / 20 mm, i.e. 0.05 x at 1 mm, e.g. 0.03 mm) "
+        "instead of floored.")
+    assert report.ablation_summary(["# Only a phrase:", "seed: 1"]) == "Only a phrase."
+
+
 def test_bootstrap_interval_brackets_the_mean_and_is_reproducible() -> None:
     mean, low, high = report.bootstrap_interval([1.0, 2.0, 4.0])
     assert low < mean < high and mean == pytest.approx(7 / 3)

@@ -339,7 +339,7 @@ def ablation_summary(lines: list[str]) -> str:
             break
         words.append(line.lstrip("#").strip())
     text = " ".join(word for word in words if word)
-    match = re.match(r"(.+?\.)(\s|$)", text)
+    match = re.match(r"(.+?(?<!i\.e)(?<!e\.g)\.)(\s|$)", text)  # "i.e." ends no sentence
     return (match.group(1) if match else text).rstrip(".:") + "."
 
 
