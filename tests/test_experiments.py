@@ -116,6 +116,7 @@ def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
                 if row["stage"] not in ("train", "fine_tune"):
                     assert row["actor_sha256"] == actor and row["train_seed"] == str(seed)
                     assert row["policy"].endswith(f"smoke/{name}/policy")
+                assert float(row["wall_s"]) > 0, row  # every stage's time, measured
             table2 = [row for row in mine if row["stage"] == "table2"][0]
             assert table2["protocol"] == "random starts" and table2["episodes"] == "6"
             assert (policy.parent / "train_eval.csv").is_file()

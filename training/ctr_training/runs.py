@@ -25,8 +25,9 @@ class RunsFileError(ValueError):
 
 
 def evaluation_row(summary: dict[str, Any], experiment: str, trial: str, stage: str,
-                   wall_s: float) -> dict[str, Any]:
-    """The row of an ``ctr-evaluate`` summary (its figures and ``provenance``)."""
+                   wall_s: float | None) -> dict[str, Any]:
+    """The row of an ``ctr-evaluate`` summary (its figures and ``provenance``); ``wall_s``
+    None is an empty cell (not measured)."""
     provenance = summary["provenance"]
     return {
         "experiment": experiment, "trial": trial, "stage": stage,
@@ -40,7 +41,7 @@ def evaluation_row(summary: dict[str, Any], experiment: str, trial: str, stage: 
         "mean_error_mm": summary["mean_error_mm"], "variance_mm2": summary["error_var_mm2"],
         "median_error_mm": summary["median_error_mm"], "success_rate": summary["success_rate"],
         "measured_success_rate": summary["measured_success_rate"],
-        "wall_s": round(wall_s, 1), "steps_per_s": None,
+        "wall_s": None if wall_s is None else round(wall_s, 1), "steps_per_s": None,
     }
 
 

@@ -101,6 +101,7 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
 
     noise = json.loads((snapshots[0] / METADATA_FILE).read_text()).get("trained_noise")
     candidates = []
+    started = time.perf_counter()
     for snapshot in snapshots:
         summary = evaluate(snapshot, spec.selection_episodes, spec.selection_seed, noise)
         candidates.append({"step": int(snapshot.name), "folder": str(snapshot),
@@ -117,7 +118,8 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
                  "chosen_step": chosen["step"], "chosen_folder": chosen["folder"],
                  "candidates": [{key: value for key, value in candidate.items()
                                  if key != "summary"} for candidate in candidates],
-                 "chosen_summary": chosen["summary"]}
+                 "chosen_summary": chosen["summary"],
+                 "wall_s": time.perf_counter() - started}
     path.write_text(json.dumps(selection, indent=2) + "\n")
     report({"event": "selected", "step": chosen["step"],
             "mean_error_mm": chosen["mean_error_mm"]})
@@ -206,9 +208,11 @@ def run_trial(spec: Spec, trial: Trial, seed: int, folder: Path, steps: int | No
         last = trained(trial.fine_tune, FINE_TUNE, spec.snapshot_every, last)
     selection = select_snapshot(last, spec, report)
     policy = export_policy(folder, selection, spec.name, name)
-    # The chosen snapshot's actor is the exported one: its row is the policy's selection row.
+    # The chosen snapshot's actor is the exported one: its row is the policy's selection row,
+    # with the time that evaluating every snapshot took (unknown in an older selection.json).
     report({"event": "row", "row": runs.evaluation_row(selection["chosen_summary"], spec.name,
-                                                       name, "select", 0.0)})
+                                                       name, "select",
+                                                       selection.get("wall_s"))})
     report({"event": "file", "name": SELECT, "text": _text(folder / SELECT)})
     report({"event": "policy", "files": {path.name: path.read_bytes()
                                          for path in sorted(policy.iterdir())}})
