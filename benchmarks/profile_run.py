@@ -21,7 +21,7 @@ import csv
 import math
 from pathlib import Path
 
-from ctr_training.plot_curves import read_eval
+from ctr_core.evaluation import read_eval_log
 
 
 def _float(value: str | None) -> float:
@@ -56,13 +56,14 @@ def progress(run: Path) -> list[dict[str, float]]:
 
 
 def evaluation_steps(run: Path) -> list[tuple[float, float]]:
-    """(training step, env steps the evaluation ran) for each training-time evaluation, a
-    step evaluated again after a resume counted once (:func:`read_eval`)."""
+    """(training step, env steps the evaluation ran) for each training-time evaluation that
+    logged its episode length, a step evaluated again after a resume counted once
+    (:func:`ctr_core.evaluation.read_eval_log`)."""
     if not (run / "eval.csv").is_file():
         return []
-    curve = read_eval(run)
-    return [(step, episodes * length) for step, episodes, length
-            in zip(curve["step"], curve["episodes"], curve["mean_episode_steps"])]
+    return [(float(step), row["episodes"] * row["mean_episode_steps"])
+            for step, row in read_eval_log(run / "eval.csv").items()
+            if "mean_episode_steps" in row]
 
 
 def phases(rows: list[dict[str, float]], evaluations: list[tuple[float, float]],

@@ -123,7 +123,6 @@ class HerDDPG(DDPG):
                 and self.num_timesteps < self._total_timesteps):
             self._pending_gradient_steps += gradient_steps  # run while the envs next step
         else:
-            self._run_pending_gradient_steps()
             self._gradient_steps_now(gradient_steps, batch_size)
 
     def _excluded_save_params(self) -> list[str]:

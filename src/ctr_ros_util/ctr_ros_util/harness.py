@@ -120,14 +120,13 @@ def _reserve(domain_id: int) -> bool:
     return True
 
 
-def _reserve_free_domain(preferred: str) -> str:
+def _reserve_free_domain(preferred: str | None = None) -> str:
     """``preferred`` if it is a domain id that no other participant uses, else a random free
     one; reserved for this process until it exits."""
-    if preferred.isdigit() and int(preferred) in DOMAIN_IDS and _reserve(int(preferred)):
+    if preferred and preferred.isdigit() and int(preferred) in DOMAIN_IDS \
+            and _reserve(int(preferred)):
         return preferred
-    free = [domain for domain in DOMAIN_IDS if not domain_in_use(domain)]
-    random.shuffle(free)
-    for domain in free:
+    for domain in random.sample(DOMAIN_IDS, len(DOMAIN_IDS)):
         if _reserve(domain):
             return str(domain)
     raise RuntimeError(f"every ROS_DOMAIN_ID from {DOMAIN_IDS.start} to {DOMAIN_IDS.stop - 1} "
@@ -140,8 +139,7 @@ def session_domain_id() -> str:
     process the run starts inherits it."""
     global _session_domain
     if _session_domain is None:
-        requested = os.environ.get("ROS_DOMAIN_ID") or str(random.choice(DOMAIN_IDS))
-        _session_domain = _reserve_free_domain(requested)
+        _session_domain = _reserve_free_domain(os.environ.get("ROS_DOMAIN_ID"))
         os.environ["ROS_DOMAIN_ID"] = _session_domain
     return _session_domain
 
@@ -154,7 +152,7 @@ def unused_domain_id() -> str:
     session = session_domain_id()
     if not domain_in_use(int(session)):
         return session
-    return _reserve_free_domain(str(random.choice(DOMAIN_IDS)))
+    return _reserve_free_domain()
 
 
 class NodeProcess:
