@@ -206,23 +206,36 @@ def test_trajectory_goals_stay_a_lead_ahead_of_a_clock_that_jumps() -> None:
         probe.subscribe("/ctr/goal", PointStamped, RELIABLE)
         clock = probe.publisher("/clock", Clock, qos_profile_sensor_data)
 
-        def stamps_after(seconds: float, count: int) -> list[int]:
-            """Publish the clock at ``seconds`` until ``count`` goals have come."""
+        def stamps_after(seconds: float, last_ns: int) -> list[int]:
+            """Publish the clock at ``seconds`` until the goal due at ``last_ns`` has come."""
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
                 clock.publish(_clock(seconds))
                 try:
-                    messages = probe.wait_for_messages("/ctr/goal", count, timeout=0.1)
-                    return [Time.from_msg(m.header.stamp).nanoseconds for m in messages]
+                    probe.wait_for_messages(
+                        "/ctr/goal", timeout=0.1,
+                        condition=lambda m: Time.from_msg(m.header.stamp).nanoseconds == last_ns)
+                    return [Time.from_msg(m.header.stamp).nanoseconds
+                            for m in probe.messages["/ctr/goal"]]
                 except TimeoutError:
                     pass
-            raise AssertionError(f"{len(probe.messages['/ctr/goal'])} of {count} goals at "
+            received = len(probe.messages["/ctr/goal"])
+            raise AssertionError(f"no goal due at {last_ns} ns of {received} goals at "
                                  f"t = {seconds} s; output:\n{node.output}")
 
-        # Started at 0.5 s: goals due at 0.5 s to 1.5 s (the lead) go out at once.
-        assert stamps_after(0.5, 6) == [500_000_000 + i * 200_000_000 for i in range(6)]
-        # At 2.5 s the goals due up to 3.5 s are out, in order, each once.
-        assert stamps_after(2.5, 16) == [500_000_000 + i * 200_000_000 for i in range(16)]
+        def due(first: int, count: int) -> list[int]:
+            return [500_000_000 + i * 200_000_000 for i in range(first, first + count)]
+
+        # Started at 0.5 s: goals due at 0.5 s to 1.5 s (the lead) go out at once, in order.
+        assert stamps_after(0.5, due(5, 1)[0])[:6] == due(0, 6)
+        # At 2.5 s the goals due up to 3.5 s are out, in order, each once. Until the node saw
+        # the clock move, it sent the first goals again, whole and in order (the resend for a
+        # lockstep clock that stands at the start).
+        stamps = stamps_after(2.5, due(15, 1)[0])
+        first_new = stamps.index(due(6, 1)[0])
+        resent, new = stamps[:first_new], stamps[first_new:]
+        assert len(resent) % 6 == 0 and resent == due(0, 6) * (len(resent) // 6)
+        assert new == due(6, 10)
         node.stop()
 
 
