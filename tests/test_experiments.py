@@ -75,6 +75,22 @@ def test_a_malformed_spec_is_refused_with_the_key_named(tmp_path: Path, text: st
         load_spec(path, root=ROOT)
 
 
+def test_a_spec_outside_the_repository_takes_config_paths_from_the_working_directory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A copy of a committed spec with other seeds, kept outside the tree.
+    copy = tmp_path / "paper_seed1.yaml"
+    copy.write_text(EXPERIMENTS.joinpath("paper.yaml").read_text().replace(
+        "seeds: [0, 1, 2]", "seeds: [1]"))
+    monkeypatch.chdir(ROOT)
+    spec = load_spec(copy)
+    assert spec.seeds == (1,)
+    assert [trial.train.config for trial in spec.trials] == [
+        trial.train.config for trial in load_spec(EXPERIMENTS / "paper.yaml").trials]
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SpecError, match="paper/ego_constant.yaml"):
+        load_spec(copy)
+
+
 def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
         smoke_results: Path) -> None:
     spec = load_spec(SMOKE)

@@ -175,10 +175,13 @@ def _evaluation(value: Any, where: str) -> Evaluation:
 
 
 def load_spec(path: str | Path, root: Path | None = None) -> Spec:
-    """Read and check a spec; config paths are relative to ``root`` (the repository root:
-    default, the spec's folder's grandparent, i.e. ``training/experiments/..``)."""
+    """Read and check a spec; config paths are relative to ``root`` (the repository root).
+    By default that is the grandparent of a spec in a ``training/experiments/`` folder, and the
+    working directory for a spec elsewhere (a copy of a spec with other seeds, say)."""
     path = Path(path).resolve()
-    root = root or path.parents[2]
+    if root is None:
+        in_repository = path.parent.name == "experiments" and path.parent.parent.name == "training"
+        root = path.parents[2] if in_repository else Path.cwd()
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
