@@ -2,10 +2,15 @@
 commit's, with one trial and with several trials at once, all in the same run.
 
     .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
-        [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline]
+        [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline] [--bound-only]
 
-It first times one 256 x 128 x 128 matrix product (the gradient step's largest, some twenty
-per step), which bounds what the machine can reach. Each (code, trials) case starts
+It first times what bounds the speed on this machine: one 256 x 128 x 128 matrix product (the
+gradient step's largest, some twenty per step) and one whole DDPG + HER update of the config
+(``HerDDPG``'s gradient step, batch sampling included, on a buffer its envs filled, one torch
+thread). A trial's process runs one update per ``gradient_steps`` every ``train_freq`` steps
+of its ``n_envs`` envs however the envs overlap it, so ``n_envs * train_freq / (gradient_steps
+* update time)`` env steps/s is the most one trial can reach; ``--bound-only`` stops there.
+Each (code, trials) case starts
 ``trials`` runs of the config together (seeds 0, 1, ...), each one process with one torch
 thread, into a temporary folder, evaluations and checkpoints at the config's cadence, as
 ``ctr-train`` runs them. The figures are each run's ``summary.json``
@@ -46,6 +51,35 @@ def matmul_ms(rows: int = 256, width: int = 128, repeats: int = 2000) -> float:
             left @ right
         best = min(best, (time.perf_counter() - started) / repeats * 1e3)
     return best
+
+
+def update_ms(config_path: Path, fill_steps: int = 3000, updates: int = 300) -> tuple[float, dict]:
+    """One DDPG + HER update of the config's model (``HerDDPG``'s gradient step on a replay
+    buffer that ``fill_steps`` env steps of training filled, in-process envs, one torch
+    thread), the best of three rounds of ``updates``, in ms; and the config's algo settings."""
+    import torch
+
+    from ctr_core.learning import training_envs
+    from ctr_training.config import load_config
+    from ctr_training.train import build_model
+
+    torch.set_num_threads(1)
+    config = load_config(config_path)
+    algo = config.algo
+    envs = training_envs(config.env_kwargs(), algo["n_envs"], config.seed,
+                         config.max_episode_steps, goal_sampling=config.goal_sampling)
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench-update-") as scratch:
+            model = build_model(config, envs, Path(scratch))
+            model.learn(total_timesteps=max(fill_steps, algo["learning_starts"] + 1000))
+        best = float("inf")
+        for _ in range(3):
+            started = time.perf_counter()
+            model._gradient_steps_now(updates, model.batch_size)
+            best = min(best, (time.perf_counter() - started) / updates * 1e3)
+    finally:
+        envs.close()
+    return best, algo
 
 
 def train_command(tree: Path) -> list[str]:
@@ -101,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", default=BASELINE_COMMIT, metavar="REV",
                         help=f"baseline commit (default {BASELINE_COMMIT})")
     parser.add_argument("--no-baseline", action="store_true", help="measure this tree only")
+    parser.add_argument("--bound-only", action="store_true",
+                        help="time the matrix product and the update only, no training runs")
     args = parser.parse_args(argv)
     if args.steps <= 0 or min(args.trials) <= 0:
         parser.error("--steps and --trials must be positive")
@@ -108,6 +144,15 @@ def main(argv: list[str] | None = None) -> int:
     product = matmul_ms()
     print(f"one 256 x 128 x 128 float32 product, one thread: {product:.3f} ms "
           f"({2 * 256 * 128 * 128 / product / 1e6:.1f} GFLOP/s)", flush=True)
+    update, algo = update_ms(config)
+    ceiling = algo["n_envs"] * algo["train_freq"] / (algo["gradient_steps"] * update * 1e-3)
+    print(f"one DDPG + HER update (batch {algo['batch_size']}, net {algo['net_arch']}), one "
+          f"thread: {update:.2f} ms; {algo['gradient_steps']} update(s) every "
+          f"{algo['n_envs'] * algo['train_freq']} env steps ({algo['n_envs']} envs): at most "
+          f"{ceiling:.0f} env steps/s for one trial", flush=True)
+    if args.bound_only:
+        print(f"target: {TARGET_STEPS_PER_S:.0f} env steps/s with one trial over a full run")
+        return 0
     with tempfile.TemporaryDirectory(prefix="bench-training-") as scratch:
         scratch = Path(scratch)
         trees = {"this tree": ROOT}
