@@ -53,10 +53,12 @@ def matmul_ms(rows: int = 256, width: int = 128, repeats: int = 2000) -> float:
     return best
 
 
-def update_ms(config_path: Path, fill_steps: int = 3000, updates: int = 300) -> tuple[float, dict]:
+def update_ms(config_path: Path, threads: list[int], fill_steps: int = 3000,
+              updates: int = 300) -> tuple[dict[int, float], dict]:
     """One DDPG + HER update of the config's model (``HerDDPG``'s gradient step on a replay
-    buffer that ``fill_steps`` env steps of training filled, in-process envs, one torch
-    thread), the best of three rounds of ``updates``, in ms; and the config's algo settings."""
+    buffer that ``fill_steps`` env steps of training filled, in-process envs) on each number
+    of torch threads, the best of three rounds of ``updates``, in ms; and the config's algo
+    settings."""
     import torch
 
     from ctr_core.learning import training_envs
@@ -72,14 +74,19 @@ def update_ms(config_path: Path, fill_steps: int = 3000, updates: int = 300) -> 
         with tempfile.TemporaryDirectory(prefix="bench-update-") as scratch:
             model = build_model(config, envs, Path(scratch))
             model.learn(total_timesteps=max(fill_steps, algo["learning_starts"] + 1000))
-        best = float("inf")
-        for _ in range(3):
-            started = time.perf_counter()
-            model._gradient_steps_now(updates, model.batch_size)
-            best = min(best, (time.perf_counter() - started) / updates * 1e3)
+        times = {}
+        for count in threads:
+            torch.set_num_threads(count)
+            best = float("inf")
+            for _ in range(3):
+                started = time.perf_counter()
+                model._gradient_steps_now(updates, model.batch_size)
+                best = min(best, (time.perf_counter() - started) / updates * 1e3)
+            times[count] = best
     finally:
+        torch.set_num_threads(1)
         envs.close()
-    return best, algo
+    return times, algo
 
 
 def train_command(tree: Path) -> list[str]:
@@ -137,19 +144,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-baseline", action="store_true", help="measure this tree only")
     parser.add_argument("--bound-only", action="store_true",
                         help="time the matrix product and the update only, no training runs")
+    parser.add_argument("--update-threads", type=int, nargs="+", default=[1], metavar="N",
+                        help="torch threads to time the update on (trials run on one)")
     args = parser.parse_args(argv)
-    if args.steps <= 0 or min(args.trials) <= 0:
-        parser.error("--steps and --trials must be positive")
+    if args.steps <= 0 or min(args.trials) <= 0 or min(args.update_threads) <= 0:
+        parser.error("--steps, --trials and --update-threads must be positive")
     config = args.config.resolve()
     product = matmul_ms()
     print(f"one 256 x 128 x 128 float32 product, one thread: {product:.3f} ms "
           f"({2 * 256 * 128 * 128 / product / 1e6:.1f} GFLOP/s)", flush=True)
-    update, algo = update_ms(config)
-    ceiling = algo["n_envs"] * algo["train_freq"] / (algo["gradient_steps"] * update * 1e-3)
-    print(f"one DDPG + HER update (batch {algo['batch_size']}, net {algo['net_arch']}), one "
-          f"thread: {update:.2f} ms; {algo['gradient_steps']} update(s) every "
-          f"{algo['n_envs'] * algo['train_freq']} env steps ({algo['n_envs']} envs): at most "
-          f"{ceiling:.0f} env steps/s for one trial", flush=True)
+    updates, algo = update_ms(config, args.update_threads)
+    for threads, update in updates.items():
+        ceiling = algo["n_envs"] * algo["train_freq"] / (algo["gradient_steps"] * update * 1e-3)
+        print(f"one DDPG + HER update (batch {algo['batch_size']}, net {algo['net_arch']}), "
+              f"{threads} torch thread(s): {update:.2f} ms; {algo['gradient_steps']} update(s) "
+              f"every {algo['n_envs'] * algo['train_freq']} env steps ({algo['n_envs']} envs): "
+              f"at most {ceiling:.0f} env steps/s for one trial", flush=True)
     if args.bound_only:
         print(f"target: {TARGET_STEPS_PER_S:.0f} env steps/s with one trial over a full run")
         return 0
