@@ -1,10 +1,7 @@
-# Tuned, fine-tune aimed tighter than the task: ego_decay_gamma_fine_tune.yaml (same source
-# config, learning rate and gamma) with a 0.5 mm goal tolerance in training, and the
-# exploration noise following it down (0.025 of the authors' std). Evaluations keep 1 mm.
-# Why: under Table II's first-entry ending, the shipped policy's successes end 0.66 mm off on
-# average, close to a uniform landing in the 1 mm ball (0.75 mm), and they make about 0.64 of
-# its mean error. The replay buffer keeps the source's 1 mm transitions (each is rewarded at
-# the tolerance it was collected at), so the policy also stays trained at 1 mm.
+# Tuned, fine-tune aimed tighter than the task: ego_decay_gamma_fine_tune.yaml (same source config,
+# learning rate and gamma) with a 0.5 mm goal tolerance in training, and the exploration noise
+# following it down (0.025 of the authors' std).
+# Why: the sparse reward does not tell a deep landing from a shallow one; evaluations keep 1 mm.
 #   ctr-train --config training/configs/ablations/ego_decay_gamma_precise_fine_tune.yaml \
 #       --init-from RUN_OF_ego_decay_annealed_fine_noise.yaml_SEED_1 --init-buffer
 base: ego_decay_gamma_fine_tune
