@@ -159,6 +159,42 @@ def robust_section(rows: Rows) -> list[str]:
     return lines
 
 
+# Each trial's figures, one per column: (stage, runs.csv column, digits, title).
+TRIAL_COLUMNS = (
+    ("select", "mean_error_mm", 3, "selection error (mm)"),
+    ("table2", "mean_error_mm", 3, "Table II error (mm)"),
+    ("table2", "success_rate", 3, "Table II success"),
+    ("table2_noisy", "mean_error_mm", 3, "noisy Table II error (mm)"),
+    ("table2_noisy", "success_rate", 3, "noisy Table II success (true tip)"),
+    ("line", "mean_error_mm", 3, "line (mm)"),
+    ("circle", "mean_error_mm", 3, "circle (mm)"),
+    ("circle_noisy", "mean_error_mm", 3, "noisy circle (mm)"),
+)
+
+
+def trial_cells(rows: Rows, experiment: str, trial: str) -> list[str]:
+    """One trial's row of figures (:data:`TRIAL_COLUMNS`), ``-`` where it has none."""
+    cells = [trial]
+    for stage, column, digits, _ in TRIAL_COLUMNS:
+        found = [row[column] for row in rows.rows if row["experiment"] == experiment
+                 and row["trial"] == trial and row["stage"] == stage and row[column]]
+        cells.append(f"{float(found[-1]):.{digits}f}" if found else "-")
+    return cells
+
+
+def paper_trials_section(rows: Rows) -> list[str]:
+    """Every seed of experiment ``paper`` on its own: the spread behind the means above."""
+    trials = sorted({row["trial"] for row in rows.select("paper")})
+    if not trials:
+        return []
+    lines = ["## Every trial of experiment `paper`", "",
+             "Each seed's own figures, on the protocols above; the selection error is the "
+             "exported snapshot's, on the selection episodes (seed 1000).", ""]
+    lines += _table(["trial"] + [title for *_, title in TRIAL_COLUMNS],
+                    [trial_cells(rows, "paper", trial) for trial in trials])
+    return lines + [""]
+
+
 def shipped_section(rows: Rows) -> list[str]:
     lines = ["## The shipped recipe (experiment `shipped`)", "",
              "Each trial trains its `training/configs/shipped/` source config, fine-tunes it, "
@@ -170,31 +206,12 @@ def shipped_section(rows: Rows) -> list[str]:
         return lines + ["No rows yet.", ""]
     body = []
     for group in groups:
-        trials = sorted({row["trial"] for row in rows.select("shipped", group)})
-        for trial in trials:
-            def figure(stage: str, column: str, digits: int = 3) -> str:
-                found = [row[column] for row in rows.rows if row["experiment"] == "shipped"
-                         and row["trial"] == trial and row["stage"] == stage and row[column]]
-                return f"{float(found[-1]):.{digits}f}" if found else "-"
-
-            body.append([trial, figure("select", "mean_error_mm"),
-                         figure("table2", "mean_error_mm"), figure("table2", "success_rate"),
-                         figure("table2_noisy", "success_rate"), figure("line", "mean_error_mm"),
-                         figure("circle", "mean_error_mm"),
-                         figure("circle_noisy", "mean_error_mm")])
-        body.append([f"**{group}** over seeds",
-                     over_seeds(rows.values("shipped", group, "select", "mean_error_mm"), 3),
-                     over_seeds(rows.values("shipped", group, "table2", "mean_error_mm"), 3),
-                     over_seeds(rows.values("shipped", group, "table2", "success_rate"), 3),
-                     over_seeds(rows.values("shipped", group, "table2_noisy", "success_rate"),
-                                3),
-                     over_seeds(rows.values("shipped", group, "line", "mean_error_mm"), 3),
-                     over_seeds(rows.values("shipped", group, "circle", "mean_error_mm"), 3),
-                     over_seeds(rows.values("shipped", group, "circle_noisy",
-                                            "mean_error_mm"), 3)])
-    lines += _table(["trial", "selection error (mm)", "Table II error (mm)", "Table II success",
-                     "noisy Table II success (true tip)", "line (mm)", "circle (mm)",
-                     "noisy circle (mm)"], body)
+        body += [trial_cells(rows, "shipped", trial)
+                 for trial in sorted({row["trial"] for row in rows.select("shipped", group)})]
+        body.append([f"**{group}** over seeds"] + [
+            over_seeds(rows.values("shipped", group, stage, column), digits)
+            for stage, column, digits, _ in TRIAL_COLUMNS])
+    lines += _table(["trial"] + [title for *_, title in TRIAL_COLUMNS], body)
     lines += [""] + shipped_choice(rows, groups) + [""]
     return lines
 
@@ -369,6 +386,7 @@ def render(results: Path, page: Path) -> str:
     lines = ["# Results", "", PREFACE.rstrip(), ""]
     lines += table_ii_section(rows)
     lines += robust_section(rows)
+    lines += paper_trials_section(rows)
     lines += shipped_section(rows)
     lines += release_section(rows)
     others = [name for name in rows.experiments
