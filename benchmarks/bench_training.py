@@ -3,13 +3,15 @@ commit's, with one trial and with several trials at once, all in the same run.
 
     .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
         [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline] [--bound-only]
+        [--update-threads 1 2]
 
 It first times what bounds the speed on this machine: one 256 x 128 x 128 matrix product (the
 gradient step's largest, some twenty per step) and one whole DDPG + HER update of the config
 (``HerDDPG``'s gradient step, batch sampling included, on a buffer its envs filled, one torch
-thread). A trial's process runs one update per ``gradient_steps`` every ``train_freq`` steps
-of its ``n_envs`` envs however the envs overlap it, so ``n_envs * train_freq / (gradient_steps
-* update time)`` env steps/s is the most one trial can reach; ``--bound-only`` stops there.
+thread; ``--update-threads`` times it on other thread counts too). A trial's process runs
+``gradient_steps`` updates every ``train_freq`` steps of its ``n_envs`` envs, one after
+another however the envs overlap them, so ``n_envs * train_freq / (gradient_steps * update
+time)`` env steps/s is the most one trial can reach; ``--bound-only`` stops there.
 Each (code, trials) case starts
 ``trials`` runs of the config together (seeds 0, 1, ...), each one process with one torch
 thread, into a temporary folder, evaluations and checkpoints at the config's cadence, as
