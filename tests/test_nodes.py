@@ -223,19 +223,21 @@ def test_trajectory_goals_stay_a_lead_ahead_of_a_clock_that_jumps() -> None:
             raise AssertionError(f"no goal due at {last_ns} ns of {received} goals at "
                                  f"t = {seconds} s; output:\n{node.output}")
 
-        def due(first: int, count: int) -> list[int]:
-            return [500_000_000 + i * 200_000_000 for i in range(first, first + count)]
+        def due(index: int) -> int:
+            """The stamp of goal ``index`` (ns): started at 0.5 s, one every 0.2 s."""
+            return 500_000_000 + index * 200_000_000
 
+        first_goals = [due(i) for i in range(6)]
         # Started at 0.5 s: goals due at 0.5 s to 1.5 s (the lead) go out at once, in order.
-        assert stamps_after(0.5, due(5, 1)[0])[:6] == due(0, 6)
+        assert stamps_after(0.5, due(5))[:6] == first_goals
         # At 2.5 s the goals due up to 3.5 s are out, in order, each once. Until the node saw
         # the clock move, it sent the first goals again, whole and in order (the resend for a
         # lockstep clock that stands at the start).
-        stamps = stamps_after(2.5, due(15, 1)[0])
-        first_new = stamps.index(due(6, 1)[0])
+        stamps = stamps_after(2.5, due(15))
+        first_new = stamps.index(due(6))
         resent, new = stamps[:first_new], stamps[first_new:]
-        assert len(resent) % 6 == 0 and resent == due(0, 6) * (len(resent) // 6)
-        assert new == due(6, 10)
+        assert resent == first_goals * (len(resent) // 6)
+        assert new == [due(i) for i in range(6, 16)]
         node.stop()
 
 
