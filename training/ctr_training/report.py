@@ -19,9 +19,11 @@ import numpy as np
 
 from ctr_core.evaluation import read_eval_log
 from ctr_training import runs
+from ctr_training.config import load_config
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 ABLATIONS = REPOSITORY / "training" / "configs" / "ablations"
+PAPER_CONFIGS = REPOSITORY / "training" / "configs" / "paper"
 FIGURES = "figures"
 BOOTSTRAP_RESAMPLES = 10_000
 
@@ -117,13 +119,28 @@ def _table(header: list[str], body: list[list[str]]) -> list[str]:
             + ["| " + " | ".join(cells) + " |" for cells in body])
 
 
+def paper_budget() -> str:
+    """The paper configs' training budget in words, as their files set it."""
+    budgets = {(config.total_steps, config.algo["n_envs"])
+               for config in map(load_config, sorted(PAPER_CONFIGS.glob("*.yaml")))}
+    if len(budgets) != 1:
+        return "its own number of env steps"
+    steps, envs = budgets.pop()
+    return f"{steps:,} env steps in all, from {envs} envs"
+
+
 def table_ii_section(rows: Rows) -> list[str]:
     lines = ["## Table II: representation x curriculum (experiment `paper`)", "",
-             "Each trial trains a `training/configs/paper/` config for 500k steps and is "
-             "evaluated on Table II's 1000 episodes of seed 0. The paper's variance column "
+             f"Each trial trains a `training/configs/paper/` config for {paper_budget()} "
+             "(the paper ran 19 parallel workers), and is evaluated on Table II's 1000 "
+             "episodes of seed 0. The paper's variance column "
              "is given as printed: beside a mean of 1.29 mm with 7 % failures it cannot be "
              "in mm² and reads as cm²; this project's variance, in mm², is in its own "
-             "column, not set beside it.", ""]
+             "column, not set beside it. The authors' public model code sets each tube's twist "
+             "rate at the base to zero instead of solving for it from the free-end condition, so "
+             "its tips are not equilibria of the tubes; figures on this project's solved model "
+             "([docs/model.md](../../docs/model.md)) are not a like-for-like comparison with "
+             "the paper's.", ""]
     body = []
     for (representation, curriculum), paper in PAPER_TABLE_II.items():
         group = f"{representation}_{curriculum}"
