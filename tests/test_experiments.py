@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -182,6 +183,92 @@ def test_the_report_is_generated_from_the_rows(smoke_results: Path, tmp_path: Pa
     rows = runs.read_rows(smoke_results / "results" / "runs.csv")
     errors = [float(row["mean_error_mm"]) for row in rows if row["stage"] == "table2"]
     assert f"{sum(errors) / len(errors):.3f}" in text
+
+
+def test_ship_takes_the_seed_the_rule_picks_and_replaces_only_that_policys_release_rows(
+        smoke_results: Path, tmp_path: Path) -> None:
+    from ctr_training.evaluate import evaluate
+
+    results, policies = tmp_path / "results", tmp_path / "policies"
+    shutil.copytree(smoke_results / "results", results)
+    runs_file = results / "runs.csv"
+    rows = runs.read_rows(runs_file)
+    selections = [row for row in rows if row["stage"] == "select"]
+    assert len(selections) == 2
+    chosen = min(selections, key=lambda row: float(row["mean_error_mm"]))
+    # An older release of the same name, and another policy's release row, are there.
+    template = next(row for row in rows if row["stage"] == "table2")
+    for trial in ("ego_decay", "jacobian"):
+        runs.append_row(dict(template, experiment="release", trial=trial, actor_sha256="0" * 64,
+                             mean_error_mm="9.9"), runs_file)
+    before = runs.read_rows(runs_file)
+    command = ("ship", str(SMOKE), "ego_decay", "--results", str(results), "--policies",
+               str(policies), "--episodes", "3", "--regression-episodes", "2")
+
+    shipped = experiment(*command)
+    assert shipped.returncode == 0, shipped.stdout + shipped.stderr
+    assert f"the rule picks {chosen['trial']}" in shipped.stdout
+    source = results / "experiments" / "smoke" / chosen["trial"] / "policy"
+    assert sorted(path.name for path in (policies / "ego_decay").iterdir()) == sorted(
+        path.name for path in source.iterdir())
+    assert file_sha256(policies / "ego_decay" / "actor.safetensors") == chosen["actor_sha256"]
+    after = runs.read_rows(runs_file)
+    released = [row for row in after if (row["experiment"], row["trial"]) ==
+                ("release", "ego_decay")]
+    assert [(row["stage"], row["episodes"], row["noise"]) for row in released] == [
+        ("table2", "3", "none"), ("regression", "2", "none")]  # trained without noise
+    assert {row["actor_sha256"] for row in released} == {chosen["actor_sha256"]}
+    assert {row["policy"] for row in released} == {"ego_decay"}
+    # Every other row is kept, in its order: the other release row among them.
+    assert [row for row in after if row not in released] == [
+        row for row in before if (row["experiment"], row["trial"]) != ("release", "ego_decay")]
+    # The regression row is what the installed policy gives on its episodes.
+    regression = released[1]
+    replay = evaluate(policies / "ego_decay", 2, 0, None)
+    assert replay["mean_error_mm"] == pytest.approx(float(regression["mean_error_mm"]),
+                                                    abs=1e-9)
+    assert replay["success_rate"] == float(regression["success_rate"])
+
+    # Shipping again replaces its rows rather than adding to them.
+    again = experiment(*command)
+    assert again.returncode == 0, again.stderr
+    assert [row["stage"] for row in runs.read_rows(runs_file)
+            if (row["experiment"], row["trial"]) == ("release", "ego_decay")] == [
+        "table2", "regression"]
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing seed", "no selection row of the current recipe for ego_decay-seed1"),
+    ("unknown trial", "no trial 'ego_decy'"),
+    ("other actor", "is not the actor its selection row names"),
+    ("bad name", "is not a policy name"),
+])
+def test_ship_refuses_what_the_rule_cannot_stand_behind_and_changes_nothing(
+        smoke_results: Path, tmp_path: Path, case: str, message: str) -> None:
+    results, policies = tmp_path / "results", tmp_path / "policies"
+    shutil.copytree(smoke_results / "results", results)
+    runs_file = results / "runs.csv"
+    trial, extra = "ego_decay", []
+    if case == "missing seed":
+        kept = [line for line in runs_file.read_text().splitlines(keepends=True)
+                if not (",ego_decay-seed1,select," in line)]
+        runs_file.write_text("".join(kept))
+    elif case == "unknown trial":
+        trial = "ego_decy"
+    elif case == "other actor":
+        for seed in (0, 1):
+            actor = results / "experiments" / "smoke" / f"ego_decay-seed{seed}" / "policy"
+            actor = actor / "actor.safetensors"
+            actor.write_bytes(actor.read_bytes() + b" ")
+    else:
+        extra = ["--name", "../elsewhere"]
+    rows_before = runs_file.read_text()
+    refused = experiment("ship", str(SMOKE), trial, "--results", str(results), "--policies",
+                         str(policies), "--episodes", "2", "--regression-episodes", "1", *extra)
+    assert refused.returncode == 2
+    assert message in refused.stderr
+    assert runs_file.read_text() == rows_before
+    assert not policies.exists()
 
 
 def test_the_committed_results_page_is_what_report_generates(tmp_path: Path) -> None:

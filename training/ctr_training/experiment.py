@@ -3,6 +3,8 @@
     .venv/bin/ctr-experiment run training/experiments/smoke.yaml [--address ADDR]
         [--max-concurrent N] [--seeds N] [--trials NAME ...] [--steps N] [--out DIR]
         [--results DIR]
+    .venv/bin/ctr-experiment ship training/experiments/shipped.yaml TRIAL [--name NAME]
+        [--results DIR] [--policies DIR] [--episodes N] [--regression-episodes N]
     .venv/bin/ctr-experiment report [--results DIR] [--page FILE]
 
 ``run`` runs every trial of the spec (``ctr_training.spec``: configs x training seeds, each
@@ -26,6 +28,10 @@ the trial trains with), and goes on with the others from where they were cut: fi
 stages are skipped, a training stage resumes from its last checkpoint. Rows already in
 ``runs.csv`` are not written twice. Progress is printed as trials start, checkpoint, select
 and finish.
+
+``ship`` puts the seed of a trial that the declared rule picks (``ctr_training.release``: the
+lowest selection error among the spec's seeds) into ctr_core's shipped policies and records
+its ``release`` rows, the ones ``make test`` replays.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from ctr_training.spec import Spec, SpecError, Trial, load_spec, trial_id
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 RESULTS = REPOSITORY / "training" / "results"
+SHIPPED_POLICIES = REPOSITORY / "src" / "ctr_core" / "ctr_core" / "policies"
 QUEUE_WAIT_S = 5.0
 EXPERIMENTS = "experiments"
 
@@ -265,12 +272,44 @@ def build_parser() -> argparse.ArgumentParser:
     run_parser.add_argument("--results", type=Path,
                             help="where runs.csv and the trials' artifacts go "
                                  "(default: training/results)")
+    ship_parser = commands.add_parser(
+        "ship", help="ship the seed of a trial that the selection rule picks, with its "
+                     "release rows")
+    ship_parser.add_argument("spec", type=Path, help="training/experiments/NAME.yaml")
+    ship_parser.add_argument("trial", help="the spec's trial (e.g. ego_decay)")
+    ship_parser.add_argument("--name", help="the shipped policy's name (default: the trial's)")
+    ship_parser.add_argument("--results", type=Path,
+                             help="runs.csv and experiments/ (default: training/results)")
+    ship_parser.add_argument("--policies", type=Path,
+                             help="the shipped policies' folder (default: "
+                                  "src/ctr_core/ctr_core/policies)")
+    ship_parser.add_argument("--episodes", type=int, default=1000,
+                             help="Table II episodes of the release row (default: 1000)")
+    ship_parser.add_argument("--regression-episodes", type=int, default=100,
+                             help="episodes of the regression row make test replays "
+                                  "(default: 100)")
     report_parser = commands.add_parser("report", help="write the results page")
     report_parser.add_argument("--results", type=Path,
                                help="runs.csv and experiments/ (default: training/results)")
     report_parser.add_argument("--page", type=Path,
                                help="the page (default: RESULTS/README.md)")
     return parser
+
+
+def ship_command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from ctr_training.release import ShipError, ship
+
+    for option in ("episodes", "regression_episodes"):
+        if getattr(args, option) <= 0:
+            parser.error(f"--{option.replace('_', '-')} must be positive")
+    try:
+        ship(args.spec, args.trial, (args.results or RESULTS).resolve(),
+             (args.policies or SHIPPED_POLICIES).resolve(), args.name, args.episodes,
+             args.regression_episodes)
+    except (SpecError, ShipError, runs.RunsFileError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -286,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         except (SpecError, runs.RunsFileError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 2
+    if args.command == "ship":
+        return ship_command(parser, args)
     from ctr_training.report import write_report
 
     results = (args.results or RESULTS).resolve()

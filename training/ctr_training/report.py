@@ -20,6 +20,7 @@ import numpy as np
 from ctr_core.evaluation import read_eval_log
 from ctr_training import runs
 from ctr_training.config import load_config
+from ctr_training.release import chosen_selection
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 ABLATIONS = REPOSITORY / "training" / "configs" / "ablations"
@@ -217,7 +218,9 @@ def shipped_section(rows: Rows) -> list[str]:
              "Each trial trains its `training/configs/shipped/` source config, fine-tunes it, "
              "and exports the fine-tune's snapshot with the lowest mean error on the "
              "selection episodes (seed 1000). The seed a policy ships from is the one with "
-             "the lowest selection figure; the report seeds do not choose.", ""]
+             "the lowest selection figure; the report seeds do not choose. `ctr-experiment ship "
+             "training/experiments/shipped.yaml TRIAL` ships that seed once every seed the "
+             "spec declares has its rows.", ""]
     groups = sorted({trial_group(row["trial"]) for row in rows.select("shipped")})
     if not groups:
         return lines + ["No rows yet.", ""]
@@ -240,7 +243,7 @@ def shipped_choice(rows: Rows, groups: list[str]) -> list[str]:
         selected = rows.select("shipped", group, "select")
         if not selected:
             continue
-        chosen = min(selected, key=lambda row: (float(row["mean_error_mm"]), row["trial"]))
+        chosen = chosen_selection(selected)
         verdicts = []
         table2 = [row for row in rows.select("shipped", group, "table2")
                   if row["trial"] == chosen["trial"] and row["eval_seed"] == "0"]
@@ -256,7 +259,9 @@ def shipped_choice(rows: Rows, groups: list[str]) -> list[str]:
             error = float(circle[0]["mean_error_mm"])
             verdicts.append(f"noisy circle: {error:.3f} mm against ≤ {TARGET_CIRCLE_NOISY_MM}"
                             f" mm: {'met' if error <= TARGET_CIRCLE_NOISY_MM else 'not met'}")
-        lines.append(f"- `{group}`: the rule picks `{chosen['trial']}` (selection "
+        seeds = len({row["trial"] for row in selected})
+        lines.append(f"- `{group}`: of the {seeds} seed{'s' if seeds > 1 else ''} with rows, "
+                     f"the rule picks `{chosen['trial']}` (selection "
                      f"{float(chosen['mean_error_mm']):.3f} mm, actor "
                      f"`{chosen['actor_sha256'][:12]}`)" + (
                          "; " + "; ".join(verdicts) if verdicts else "") + ".")
