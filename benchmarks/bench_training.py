@@ -3,15 +3,18 @@ commit's, with one trial and with several trials at once, all in the same run.
 
     .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
         [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline] [--bound-only]
-        [--update-threads 1 2]
+        [--update-threads 1 2] [--full-buffer] [--checkpoint RUN]
 
 It first times what bounds the speed on this machine: one 256 x 128 x 128 matrix product (the
 gradient step's largest, some twenty per step) and one whole DDPG + HER update of the config
 (``HerDDPG``'s gradient step, batch sampling included, on a buffer its envs filled, one torch
-thread; ``--update-threads`` times it on other thread counts too). A trial's process runs
-``gradient_steps`` updates every ``train_freq`` steps of its ``n_envs`` envs, one after
-another however the envs overlap them, so ``n_envs * train_freq / (gradient_steps * update
-time)`` env steps/s is the most one trial can reach; ``--bound-only`` stops there.
+thread). ``--update-threads`` times it on other thread counts too; ``--full-buffer`` again on
+the buffer filled to its capacity with copies of what it holds; ``--checkpoint RUN`` on a
+training run's last checkpoint (its trained networks, optimizer state and replay buffer). A
+trial's process runs ``gradient_steps`` updates every ``train_freq`` steps of its ``n_envs``
+envs, one after another however the envs overlap them, so ``n_envs * train_freq /
+(gradient_steps * update time)`` env steps/s is the most one trial can reach;
+``--bound-only`` stops there.
 Each (code, trials) case starts
 ``trials`` runs of the config together (seeds 0, 1, ...), each one process with one torch
 thread, into a temporary folder, evaluations and checkpoints at the config's cadence, as
@@ -32,6 +35,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 # The last commit before the fused gradient step and the numpy HER sampler.
@@ -55,12 +59,70 @@ def matmul_ms(rows: int = 256, width: int = 128, repeats: int = 2000) -> float:
     return best
 
 
+def fill_to_capacity(buffer) -> int:
+    """Fill the rest of a HER replay buffer with copies of what its envs stored (each copy's
+    episode starts shifted with it), so that batches are drawn from a buffer as large as a
+    whole run's; the number of transitions it then holds."""
+    held = buffer.pos
+    if buffer.full or held == 0:
+        raise ValueError("fill_to_capacity needs a partly filled buffer")
+    copies = buffer.buffer_size // held
+    arrays = [*buffer.observations.values(), *buffer.next_observations.values(),
+              buffer.actions, buffer.rewards, buffer.dones, buffer.timeouts, buffer.ep_length]
+    for copy in range(1, copies):
+        rows = slice(copy * held, (copy + 1) * held)
+        for array in arrays:
+            array[rows] = array[:held]
+        buffer.ep_start[rows] = buffer.ep_start[:held] + copy * held
+    # The rows past the last copy keep ep_length 0: never sampled, like a running episode's.
+    buffer.full = True
+    return copies * held * buffer.n_envs
+
+
+def checkpoint_update_ms(run: Path, updates: int = 300) -> tuple[float, dict]:
+    """One update of a training run's last checkpoint (``RUN/checkpoints``: its networks,
+    optimizer state and replay buffer, as a resumed run starts), on one torch thread, the
+    best of three rounds of ``updates``, in ms; and the run's algo settings."""
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    from ctr_core.learning import HerDDPG, training_envs
+    from ctr_training.config import load_config
+    from ctr_training.train import CHECKPOINT_BUFFER, CHECKPOINT_MODEL
+
+    torch.set_num_threads(1)
+    config = load_config(run / "config.yaml")
+    algo = config.algo
+    envs = training_envs(config.env_kwargs(), algo["n_envs"], config.seed,
+                         config.max_episode_steps, goal_sampling=config.goal_sampling)
+    try:
+        model = HerDDPG.load(run / "checkpoints" / CHECKPOINT_MODEL, env=envs, device="cpu")
+        model.load_replay_buffer(run / "checkpoints" / CHECKPOINT_BUFFER)
+        model.set_logger(configure(None, []))
+        buffer = model.replay_buffer
+        held = (buffer.buffer_size if buffer.full else buffer.pos) * buffer.n_envs
+        return best_update_ms(model, updates), dict(algo, filled_transitions=held)
+    finally:
+        envs.close()
+
+
+def best_update_ms(model, updates: int) -> float:
+    """The best of three rounds of ``updates`` gradient steps of ``model``, ms per step."""
+    best = float("inf")
+    for _ in range(3):
+        started = time.perf_counter()
+        model._gradient_steps_now(updates, model.batch_size)
+        best = min(best, (time.perf_counter() - started) / updates * 1e3)
+    return best
+
+
 def update_ms(config_path: Path, threads: list[int], fill_steps: int = 3000,
-              updates: int = 300) -> tuple[dict[int, float], dict]:
+              updates: int = 300, full_buffer: bool = False) -> tuple[dict[Any, float], dict]:
     """One DDPG + HER update of the config's model (``HerDDPG``'s gradient step on a replay
     buffer that ``fill_steps`` env steps of training filled, in-process envs) on each number
     of torch threads, the best of three rounds of ``updates``, in ms; and the config's algo
-    settings."""
+    settings. With ``full_buffer`` it is timed again on one thread once the buffer is filled
+    to its capacity (:func:`fill_to_capacity`), under the key ``"full buffer"``."""
     import torch
 
     from ctr_core.learning import training_envs
@@ -76,15 +138,14 @@ def update_ms(config_path: Path, threads: list[int], fill_steps: int = 3000,
         with tempfile.TemporaryDirectory(prefix="bench-update-") as scratch:
             model = build_model(config, envs, Path(scratch))
             model.learn(total_timesteps=max(fill_steps, algo["learning_starts"] + 1000))
-        times = {}
+        times: dict[Any, float] = {}
         for count in threads:
             torch.set_num_threads(count)
-            best = float("inf")
-            for _ in range(3):
-                started = time.perf_counter()
-                model._gradient_steps_now(updates, model.batch_size)
-                best = min(best, (time.perf_counter() - started) / updates * 1e3)
-            times[count] = best
+            times[count] = best_update_ms(model, updates)
+        if full_buffer:
+            torch.set_num_threads(1)
+            algo = dict(algo, filled_transitions=fill_to_capacity(model.replay_buffer))
+            times["full buffer"] = best_update_ms(model, updates)
     finally:
         torch.set_num_threads(1)
         envs.close()
@@ -148,6 +209,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="time the matrix product and the update only, no training runs")
     parser.add_argument("--update-threads", type=int, nargs="+", default=[1], metavar="N",
                         help="torch threads to time the update on (trials run on one)")
+    parser.add_argument("--checkpoint", type=Path, metavar="RUN",
+                        help="time the update of a training run's last checkpoint too (its "
+                             "trained networks, optimizer state and replay buffer)")
+    parser.add_argument("--full-buffer", action="store_true",
+                        help="time the update again on a replay buffer filled to its "
+                             "capacity, as late in a whole run")
     args = parser.parse_args(argv)
     if args.steps <= 0 or min(args.trials) <= 0 or min(args.update_threads) <= 0:
         parser.error("--steps, --trials and --update-threads must be positive")
@@ -155,11 +222,20 @@ def main(argv: list[str] | None = None) -> int:
     product = matmul_ms()
     print(f"one 256 x 128 x 128 float32 product, one thread: {product:.3f} ms "
           f"({2 * 256 * 128 * 128 / product / 1e6:.1f} GFLOP/s)", flush=True)
-    updates, algo = update_ms(config, args.update_threads)
+    updates, algo = update_ms(config, args.update_threads, full_buffer=args.full_buffer)
+    labels = {threads: f"{threads} torch thread(s)" for threads in args.update_threads}
+    if args.full_buffer:
+        labels["full buffer"] = (f"1 torch thread, a buffer of {algo['filled_transitions']:,} "
+                                 "transitions")
+    if args.checkpoint is not None:
+        updates["checkpoint"], trained = checkpoint_update_ms(args.checkpoint.resolve())
+        labels["checkpoint"] = (f"1 torch thread, {args.checkpoint}'s checkpoint (trained "
+                                f"networks, {trained['filled_transitions']:,} transitions)")
     for threads, update in updates.items():
         ceiling = algo["n_envs"] * algo["train_freq"] / (algo["gradient_steps"] * update * 1e-3)
+        where = labels[threads]
         print(f"one DDPG + HER update (batch {algo['batch_size']}, net {algo['net_arch']}), "
-              f"{threads} torch thread(s): {update:.2f} ms; {algo['gradient_steps']} update(s) "
+              f"{where}: {update:.2f} ms; {algo['gradient_steps']} update(s) "
               f"every {algo['n_envs'] * algo['train_freq']} env steps ({algo['n_envs']} envs): "
               f"at most {ceiling:.0f} env steps/s for one trial", flush=True)
     if args.bound_only:
