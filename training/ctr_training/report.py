@@ -181,6 +181,7 @@ def robust_section(rows: Rows) -> list[str]:
 TRIAL_COLUMNS = (
     ("select", "mean_error_mm", 3, "selection error (mm)"),
     ("table2", "mean_error_mm", 3, "Table II error (mm)"),
+    ("table2", "median_error_mm", 3, "Table II median error (mm)"),
     ("table2", "success_rate", 3, "Table II success"),
     ("table2_noisy", "mean_error_mm", 3, "noisy Table II error (mm)"),
     ("table2_noisy", "success_rate", 3, "noisy Table II success (true tip)"),
@@ -277,12 +278,14 @@ def release_section(rows: Rows) -> list[str]:
     if not released:
         return lines + ["No rows yet.", ""]
     body = [[row["trial"], row["noise"], f"{float(row['mean_error_mm']):.3f}",
-             f"{float(row['variance_mm2']):.2f}", f"{float(row['success_rate']):.3f}",
+             f"{float(row['median_error_mm']):.3f}", f"{float(row['variance_mm2']):.2f}",
+             f"{float(row['success_rate']):.3f}",
              f"{float(row['measured_success_rate']):.3f}", row["episodes"], row["eval_seed"],
              f"`{row['actor_sha256'][:12]}`" if row["actor_sha256"] else "-",
              f"`{row['config_sha256'][:12]}`" if row["config_sha256"] else "-",
              f"`{row['commit'][:10]}`"] for row in released]
-    lines += _table(["policy", "noise", "error (mm)", "variance (mm²)", "success (true tip)",
+    lines += _table(["policy", "noise", "error (mm)", "median (mm)", "variance (mm²)",
+                     "success (true tip)",
                      "success (measured tip)", "episodes", "seed", "actor", "config",
                      "commit"], body)
     return lines + [""]
