@@ -290,19 +290,20 @@ def test_an_ablations_summary_is_the_first_sentence_of_its_comment() -> None:
 
 
 def test_every_paper_trial_gets_a_line_of_its_own_figures() -> None:
-    def row(trial: str, stage: str, error: str, success: str = "") -> dict[str, str]:
+    def row(trial: str, stage: str, error: str, success: str = "", median: str = ""
+            ) -> dict[str, str]:
         return {"experiment": "paper", "trial": trial, "stage": stage, "eval_seed": "0",
                 "noise": "none", "protocol": "random starts", "episodes": "1000",
-                "mean_error_mm": error, "success_rate": success}
+                "mean_error_mm": error, "median_error_mm": median, "success_rate": success}
 
-    rows = report.Rows([row("ego_decay-seed0", "table2", "4.0", "0.25"),
-                        row("ego_decay-seed0", "table2", "3.0", "0.5"),  # a rerun: the latest
+    rows = report.Rows([row("ego_decay-seed0", "table2", "4.0", "0.25", "1.0"),
+                        row("ego_decay-seed0", "table2", "3.0", "0.5", "2.0"),  # the latest
                         row("ego_decay-seed1", "circle", "2.5"),
                         {**row("ego_decay-seed1", "table2", "9.9"), "experiment": "shipped"}])
     lines = report.paper_trials_section(rows)
     table = [line for line in lines if line.startswith("| ego_decay")]
-    assert table == ["| ego_decay-seed0 | - | 3.000 | 0.500 | - | - | - | - | - |",
-                     "| ego_decay-seed1 | - | - | - | - | - | - | 2.500 | - |"]
+    assert table == ["| ego_decay-seed0 | - | 3.000 | 2.000 | 0.500 | - | - | - | - | - |",
+                     "| ego_decay-seed1 | - | - | - | - | - | - | - | 2.500 | - |"]
     assert report.paper_trials_section(report.Rows([])) == []
 
 

@@ -103,10 +103,17 @@ def test_a_node_says_how_many_messages_it_published_when_it_ends(capsys) -> None
 
 
 def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:
-    handler = signal.getsignal(signal.SIGINT)
-    run_node(_InterruptHiddenByAnError, "test_node", args=[])
-    assert not rclpy.ok()
-    assert signal.getsignal(signal.SIGINT) is handler  # run_node's recorder is gone
+    # A node's process as a terminal starts it: Python's own SIGINT handler. One started in
+    # the background by a non-interactive shell inherits SIGINT ignored, and no Ctrl-C
+    # reaches it to be hidden.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        run_node(_InterruptHiddenByAnError, "test_node", args=[])
+        assert not rclpy.ok()
+        # run_node's recorder is gone
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if inherited is None else inherited)
 
 
 def test_an_error_after_shutdown_ends_the_node_quietly() -> None:
