@@ -14,6 +14,7 @@ from std_msgs.msg import Empty
 
 from ctr_core.parameters import ParameterError
 from ctr_ros_util import create_counted_publisher, run_node
+from ctr_ros_util import node_main
 from ctr_ros_util.node_main import drop_half_built_rclpy_futures
 
 
@@ -114,6 +115,21 @@ def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, signal.SIG_DFL if inherited is None else inherited)
+
+
+def test_a_ctrl_c_that_lands_while_an_error_is_handled_ends_the_node_quietly(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The Python half of a SIGINT runs at the next bytecode: here, inside run_node's handling
+    # of the error (the check whether it hides an interrupt).
+    def interrupt_now(error: BaseException) -> bool:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(node_main, "interrupted", interrupt_now)
+    try:
+        run_node(_FailingCallback, "test_node", args=[])
+    except KeyboardInterrupt:
+        pytest.fail("the Ctrl-C escaped run_node")
+    assert not rclpy.ok()
 
 
 def test_an_error_after_shutdown_ends_the_node_quietly() -> None:

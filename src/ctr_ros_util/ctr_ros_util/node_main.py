@@ -102,21 +102,28 @@ def run_node(node_class: type[Node], executable: str,
         node = node_class.__new__(node_class)
         started = False
         try:
-            node.__init__()
-            started = True
-            rclpy.spin(node)
-        except (ParameterError, ParameterException) as error:
-            print(f"{executable}: error: {error}", file=sys.stderr)
-            sys.exit(2)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass  # Ctrl-C, also while starting up
-        except Exception as error:
-            # rclpy's signal handler shuts the context down first; a callback already running
-            # then fails on its publisher ("publisher's context is invalid"). Ctrl-C inside a
-            # compiled (numba) call arrives as a SystemError caused by the KeyboardInterrupt,
-            # and inside rclpy's take of a message as an error that hides it.
-            if rclpy.ok() and not interrupted(error) and not interrupt.is_set():
-                raise
+            try:
+                node.__init__()
+                started = True
+                rclpy.spin(node)
+            except (ParameterError, ParameterException) as error:
+                print(f"{executable}: error: {error}", file=sys.stderr)
+                sys.exit(2)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                pass  # Ctrl-C, also while starting up
+            except Exception as error:
+                # rclpy's signal handler shuts the context down first; a callback already
+                # running then fails on its publisher ("publisher's context is invalid").
+                # Ctrl-C inside a compiled (numba) call arrives as a SystemError caused by the
+                # KeyboardInterrupt, and inside rclpy's take of a message as an error that
+                # hides it.
+                if rclpy.ok() and not interrupted(error) and not interrupt.is_set():
+                    raise
+        except KeyboardInterrupt:
+            # The Python half of a SIGINT runs at the next bytecode, after rclpy's C handler
+            # has shut the context down: it can land inside the handling of the error that
+            # shutdown caused (a spin that could not build its executor), and is the Ctrl-C.
+            pass
         finally:
             line = published_line(node) if started else None
             if line is not None:  # how many messages went out, to check a bag against
