@@ -173,6 +173,40 @@ def test_a_spec_run_again_skips_done_trials_and_resumes_a_cut_one(smoke_results:
     assert figures((results / "runs.csv").read_text()) == figures(rows_before)
 
 
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(path.relative_to(folder)): path.read_bytes()
+            for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+@pytest.mark.parametrize("edit, message", [
+    # Another experiment with a trial of the same name and seed, given the same --out.
+    (lambda text: text.replace("name: smoke", "name: other"),
+     "holds trial ego_decay-seed0 of experiment smoke, not ego_decay-seed0 of other"),
+    # The same experiment, its source config changed since the run.
+    (lambda text: text.replace("algo.learning_starts: 300", "algo.learning_starts: 301"),
+     "holds a run of ego_decay_source .*not of ego_decay_source as this trial trains it"),
+    # The same runs, selected otherwise.
+    (lambda text: text.replace("episodes: 4}", "episodes: 5}"),
+     "selected on 4 episodes of seed 1000, the spec selects on 5"),
+])
+def test_a_trial_folder_holding_other_work_is_refused_and_left_as_it_was(
+        smoke_results: Path, tmp_path: Path, edit, message: str) -> None:
+    from ctr_training.trial import TrialFolderError, run_trial
+
+    folder = tmp_path / "ego_decay-seed0"
+    shutil.copytree(smoke_results / "runs" / "ego_decay-seed0", folder)
+    before = _files(folder)
+    copy = tmp_path / "training" / "experiments" / "smoke.yaml"
+    copy.parent.mkdir(parents=True)
+    copy.write_text(edit(SMOKE.read_text()))
+    spec = load_spec(copy, root=ROOT)
+    reported = []
+    with pytest.raises(TrialFolderError, match=message):
+        run_trial(spec, spec.trials[0], 0, folder, None, 1, reported.append)
+    assert reported == []  # no row, curve or policy passed off as this trial's
+    assert _files(folder) == before
+
+
 def test_the_report_is_generated_from_the_rows(smoke_results: Path, tmp_path: Path) -> None:
     page = tmp_path / "README.md"
     report.write_report(smoke_results / "results", page)
@@ -235,6 +269,21 @@ def test_ship_takes_the_seed_the_rule_picks_and_replaces_only_that_policys_relea
     assert [row["stage"] for row in runs.read_rows(runs_file)
             if (row["experiment"], row["trial"]) == ("release", "ego_decay")] == [
         "table2", "regression"]
+    # Neither the policy's staging folders nor the rows' temporary file is left behind.
+    assert [path.name for path in policies.iterdir()] == ["ego_decay"]
+    assert sorted(path.name for path in results.iterdir()) == sorted(
+        path.name for path in (smoke_results / "results").iterdir())
+
+
+def test_the_leftovers_of_a_cut_replacement_are_not_listed_as_shipped_policies(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ctr_core import runtime
+
+    for name in ("ego_decay", "ego_decay.tmp", "ego_decay.old", ".ego_decay-old"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / runtime.METADATA_FILE).write_text("{}")
+    monkeypatch.setattr(runtime, "shipped_policies_root", lambda: tmp_path)
+    assert runtime.shipped_policy_names() == ["ego_decay"]
 
 
 @pytest.mark.parametrize("case, message", [

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
 
 from ctr_training import runs
 from ctr_training.spec import Spec, load_spec, trial_id
+from ctr_training.train import replace_folder
 
 RELEASE = "release"
 TABLE2_STAGE, REGRESSION_STAGE = "table2", "regression"
@@ -81,43 +81,22 @@ def release_evaluations(policy: Path, episodes: int, regression_episodes: int
 
 
 def replace_release_rows(runs_file: Path, name: str, new_rows: list[dict[str, Any]]) -> None:
-    """Rewrite ``runs_file`` with ``name``'s release rows replaced by ``new_rows``, through a
-    temporary file renamed over it (a cut-off leaves the old file or the new one)."""
+    """Rewrite ``runs_file`` with ``name``'s release rows replaced by ``new_rows``, every other
+    row kept as it was and in its order."""
     kept = [row for row in runs.read_rows(runs_file)
             if not (row["experiment"] == RELEASE and row["trial"] == name)]
-    with tempfile.NamedTemporaryFile("w", dir=runs_file.parent, prefix=".runs-",
-                                     suffix=".csv", delete=False) as stream:
-        staging = Path(stream.name)
-    try:
-        for row in kept:
-            runs.append_row({column: row[column] or None for column in runs.COLUMNS},
-                            staging)
-        for row in new_rows:
-            runs.append_row(row, staging)
-        staging.replace(runs_file)
-    finally:
-        staging.unlink(missing_ok=True)
+    runs.write_rows(kept + new_rows, runs_file)
 
 
 def install_policy(source: Path, target: Path) -> None:
-    """Copy the policy folder ``source`` to ``target``, replacing what is there: the copy is
-    made beside it and renamed into place."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}-"))
-    try:
+    """Copy the policy folder ``source`` to ``target``, replacing what is there."""
+
+    def write(staging: Path) -> None:
         for path in sorted(source.iterdir()):
             if path.is_file():
                 shutil.copy2(path, staging / path.name)
-        if target.exists():
-            aside = target.with_name(f".{target.name}-old")
-            shutil.rmtree(aside, ignore_errors=True)
-            target.rename(aside)
-            staging.rename(target)
-            shutil.rmtree(aside)
-        else:
-            staging.rename(target)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+
+    replace_folder(target, write)
 
 
 def ship(spec_path: Path, trial_name: str, results: Path, policies: Path,

@@ -10,6 +10,7 @@ and on which episodes (``eval_seed``). Pages and plots are generated from the ro
 from __future__ import annotations
 
 import csv
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -116,6 +117,28 @@ def append_row(row: dict[str, Any], path: Path = RUNS_FILE) -> None:
             writer.writeheader()
         writer.writerow({column: "" if row.get(column) is None else row[column]
                          for column in COLUMNS})
+
+
+def write_rows(rows: list[dict[str, Any]], path: Path = RUNS_FILE) -> None:
+    """Write ``rows`` (as :func:`append_row` takes them) as the whole of ``path``, through a
+    temporary file renamed over it: a cut-off leaves the old file or the new one."""
+    for row in rows:
+        unknown = sorted(set(row) - set(COLUMNS))
+        if unknown:
+            raise ValueError(f"unknown run column(s) {unknown}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}-",
+                                     suffix=path.suffix, delete=False) as stream:
+        staging = Path(stream.name)
+    try:
+        with open(staging, "w", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows({column: "" if row.get(column) is None else row[column]
+                              for column in COLUMNS} for row in rows)
+        staging.replace(path)
+    finally:
+        staging.unlink(missing_ok=True)
 
 
 def read_rows(path: Path = RUNS_FILE) -> list[dict[str, str]]:

@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-
+from ctr_core.runtime import REPLACEMENT_SUFFIXES
 from ctr_training.config import TrainingConfig, load_config
 from ctr_training.export import INIT_SOURCE, read_init_source
 
@@ -114,13 +114,14 @@ def replace_folder(folder: Path, write: Callable[[Path], None]) -> None:
     takes the old folder's place (renamed aside first, removed last), so that a cut-off
     leaves the old folder or the new one, never a half-written one.
     """
-    staging = folder.with_name(folder.name + ".tmp")
+    staging_suffix, aside_suffix = REPLACEMENT_SUFFIXES
+    staging = folder.with_name(folder.name + staging_suffix)
     if staging.exists():
         for path in staging.iterdir():
             path.unlink()
     staging.mkdir(parents=True, exist_ok=True)
     write(staging)
-    old = folder.with_name(folder.name + ".old")
+    old = folder.with_name(folder.name + aside_suffix)
     if folder.exists():
         folder.rename(old)
     staging.rename(folder)

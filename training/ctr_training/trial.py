@@ -21,11 +21,62 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from ctr_training.config import TrainingConfig, load_config
 from ctr_training.spec import Evaluation, Spec, Trial, TrainingStage, trial_id
 
 Report = Callable[[dict[str, Any]], None]
 TRAIN, FINE_TUNE, SELECT, POLICY, EVALS = "train", "fine_tune", "selection.json", "policy", \
     "evals"
+TRIAL_FILE = "trial.json"  # which experiment's trial the folder holds
+
+
+class TrialFolderError(RuntimeError):
+    """A trial folder holds another trial's work (another experiment's, or a run of another
+    config): going on from it would record that work under this trial's name."""
+
+
+def claim_folder(folder: Path, experiment: str, trial: str, seed: int) -> None:
+    """Mark ``folder`` as this trial's, or refuse it if it is another experiment's: two specs
+    with a trial of the same name and seed, given the same ``--out``, would share it."""
+    mine = {"experiment": experiment, "trial": trial, "train_seed": seed}
+    path = folder / TRIAL_FILE
+    if path.is_file():
+        found = json.loads(path.read_text())
+        if found != mine:
+            raise TrialFolderError(
+                f"{folder} holds trial {found['trial']} of experiment {found['experiment']}, "
+                f"not {trial} of {experiment}: give this spec another --out")
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(mine, indent=2) + "\n")
+
+
+def check_selection(folder: Path, spec: Spec) -> None:
+    """A selection already made in ``folder`` must be on the spec's selection episodes."""
+    path = folder / SELECT
+    if not path.is_file():
+        return
+    selection = json.loads(path.read_text())
+    made = (selection["seed"], selection["episodes"])
+    if made != (spec.selection_seed, spec.selection_episodes):
+        raise TrialFolderError(
+            f"{path} was selected on {made[1]} episodes of seed {made[0]}, the spec selects on "
+            f"{spec.selection_episodes} of seed {spec.selection_seed}: remove it (with the "
+            f"{POLICY}/ and {EVALS}/ beside it) to select again")
+
+
+def check_run_config(folder: Path, config: TrainingConfig) -> None:
+    """A run already in ``folder`` must train as ``config`` does (same SHA-256), or skipping
+    or resuming it would pass another run off as this stage's."""
+    saved = folder / "config.yaml"
+    if not saved.is_file():
+        return
+    found = load_config(saved)
+    if found.sha256() != config.sha256():
+        raise TrialFolderError(
+            f"{folder} holds a run of {found.name} (config sha256 {found.sha256()[:12]}), "
+            f"not of {config.name} as this trial trains it ({config.sha256()[:12]}): give "
+            "this spec another --out, or remove that run")
 
 
 def _die_with_parent() -> None:
@@ -40,10 +91,11 @@ def train_stage(stage: TrainingStage, seed: int, steps: int | None, folder: Path
                 report: Report) -> dict[str, Any]:
     """Run (or resume, or skip, if done) one ``ctr-train`` run into ``folder``; returns its
     ``summary.json``."""
+    config = stage.resolved(seed, steps)
+    check_run_config(folder, config)
     summary_path = folder / "summary.json"
     if summary_path.is_file():
         return json.loads(summary_path.read_text())
-    config = stage.resolved(seed, steps)
     command = [sys.executable, "-m", "ctr_training.train", "--no-progress",
                "--threads", str(threads)]
     if (folder / "checkpoints" / "meta.json").is_file():
@@ -188,7 +240,8 @@ def run_trial(spec: Spec, trial: Trial, seed: int, folder: Path, steps: int | No
     from ctr_training import runs
 
     name = trial_id(trial, seed)
-    folder.mkdir(parents=True, exist_ok=True)
+    claim_folder(folder, spec.name, name, seed)
+    check_selection(folder, spec)
     started = time.monotonic()
 
     def trained(stage: TrainingStage, stage_name: str, snapshot_every: int | None,

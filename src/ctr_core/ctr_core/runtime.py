@@ -68,10 +68,18 @@ def shipped_policies_root() -> Path:
     return Path(str(resources.files("ctr_core").joinpath(SHIPPED_POLICIES)))
 
 
+# A folder replaced in place is written as NAME.tmp and the old one set aside as NAME.old
+# (ctr_training.train.replace_folder); a cut-off can leave either beside the policies.
+REPLACEMENT_SUFFIXES = (".tmp", ".old")
+
+
 def shipped_policy_names() -> list[str]:
-    """The names of the shipped policies, sorted."""
+    """The names of the shipped policies, sorted (hidden folders and the leftovers of a cut-off
+    replacement left out)."""
     root = shipped_policies_root()
-    return sorted(path.parent.name for path in root.glob(f"*/{METADATA_FILE}"))
+    return sorted(path.parent.name for path in root.glob(f"*/{METADATA_FILE}")
+                  if not path.parent.name.startswith(".")
+                  and not path.parent.name.endswith(REPLACEMENT_SUFFIXES))
 
 
 def resolve_policy(policy: str | Path) -> Path:
