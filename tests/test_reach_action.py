@@ -94,6 +94,24 @@ class Stack:
             assert time.monotonic() < deadline, f"{len(found)} of {count} on {topic}"
             time.sleep(0.01)
 
+    def from_first(self, topic: str, condition, count: int) -> list:
+        """``count`` messages on ``topic`` from now on, starting at the first that meets
+        ``condition``. A status the node sent just before the change a test waits for (an
+        action result, another endpoint) can still arrive after it; one node's messages on a
+        topic arrive in order, so what follows the first that shows the change comes after it.
+        """
+        start = self.mark()[topic]
+        deadline = time.monotonic() + TIMEOUT
+        while True:
+            messages, _ = self.probe.snapshot()
+            new = messages[topic][start:]
+            first = next((index for index, message in enumerate(new) if condition(message)),
+                         None)
+            if first is not None and len(new) - first >= count:
+                return new[first:first + count]
+            assert time.monotonic() < deadline, f"no {count} on {topic} from the change on"
+            time.sleep(0.01)
+
 
 @pytest.fixture(scope="module")
 def stack():
@@ -123,7 +141,7 @@ def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> No
     assert [f.steps for f in feedback] == sorted(f.steps for f in feedback)
     # The robot stops there: no goal, no motion, and the true tip stays within the tolerance.
     done = stack.mark()
-    idle = stack.after(done, "/ctr/status", count=10)
+    idle = stack.from_first("/ctr/status", lambda m: not m.has_goal, count=10)
     assert all(not m.has_goal and math.isnan(m.error) for m in idle)
     assert _motionless(stack.after(done, "/ctr/joint_delta", count=10))
     tip = stack.after(done, "/ctr/tip_pose_true", count=10)[-1].pose.position
@@ -183,9 +201,10 @@ def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> N
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "/ctr/goal" in answer.result.error_msg
-    # The topic goal took over.
-    assert stack.after(stack.mark(), "/ctr/status")[0].goal.x == \
-        pytest.approx(UNREACHABLE[0] * 0.5)
+    # The topic goal took over, and stays.
+    topic_goal = pytest.approx(UNREACHABLE[0] * 0.5)
+    statuses = stack.from_first("/ctr/status", lambda m: m.goal.x == topic_goal, count=5)
+    assert all(m.has_goal and m.goal.x == topic_goal for m in statuses)
 
     second = stack.send(_reach_goal(UNREACHABLE))
     stack.after(stack.mark(), "/ctr/joint_delta", count=2)
