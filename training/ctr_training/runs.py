@@ -106,26 +106,28 @@ def append_row(row: dict[str, Any], path: Path = RUNS_FILE) -> None:
 
     :raises RunsFileError: an existing file with another header
     """
-    unknown = sorted(set(row) - set(COLUMNS))
-    if unknown:
-        raise ValueError(f"unknown run column(s) {unknown}")
+    cells = _cells(row)
     path.parent.mkdir(parents=True, exist_ok=True)
     new = check_file(path)
     with open(path, "a", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=COLUMNS)
         if new:
             writer.writeheader()
-        writer.writerow({column: "" if row.get(column) is None else row[column]
-                         for column in COLUMNS})
+        writer.writerow(cells)
+
+
+def _cells(row: dict[str, Any]) -> dict[str, Any]:
+    """``row`` as a CSV row of :data:`COLUMNS` (None and a missing key are empty cells)."""
+    unknown = sorted(set(row) - set(COLUMNS))
+    if unknown:
+        raise ValueError(f"unknown run column(s) {unknown}")
+    return {column: "" if row.get(column) is None else row[column] for column in COLUMNS}
 
 
 def write_rows(rows: list[dict[str, Any]], path: Path = RUNS_FILE) -> None:
     """Write ``rows`` (as :func:`append_row` takes them) as the whole of ``path``, through a
     temporary file renamed over it: a cut-off leaves the old file or the new one."""
-    for row in rows:
-        unknown = sorted(set(row) - set(COLUMNS))
-        if unknown:
-            raise ValueError(f"unknown run column(s) {unknown}")
+    cells = [_cells(row) for row in rows]
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}-",
                                      suffix=path.suffix, delete=False) as stream:
@@ -134,8 +136,7 @@ def write_rows(rows: list[dict[str, Any]], path: Path = RUNS_FILE) -> None:
         with open(staging, "w", newline="") as stream:
             writer = csv.DictWriter(stream, fieldnames=COLUMNS)
             writer.writeheader()
-            writer.writerows({column: "" if row.get(column) is None else row[column]
-                              for column in COLUMNS} for row in rows)
+            writer.writerows(cells)
         staging.replace(path)
     finally:
         staging.unlink(missing_ok=True)
