@@ -83,16 +83,10 @@ class Stack:
     def after(self, mark: dict[str, int], topic: str, condition=lambda m: True,
               count: int = 1) -> list:
         """``count`` messages on ``topic`` received after ``mark`` that meet ``condition``."""
-        start = mark[topic]
-        self.probe.wait_for_messages(topic, count=start + count, timeout=TIMEOUT)
-        deadline = time.monotonic() + TIMEOUT
-        while True:
-            messages, _ = self.probe.snapshot()
-            found = [m for m in messages[topic][start:] if condition(m)]
-            if len(found) >= count:
-                return found
-            assert time.monotonic() < deadline, f"{len(found)} of {count} on {topic}"
-            time.sleep(0.01)
+        def meeting(new: list) -> list | None:
+            found = [m for m in new if condition(m)]
+            return found if len(found) >= count else None
+        return self._poll(topic, mark[topic], meeting, f"{count} on {topic} after the mark")
 
     def from_first(self, topic: str, condition, count: int) -> list:
         """``count`` messages on ``topic`` from now on, starting at the first that meets
@@ -100,16 +94,25 @@ class Stack:
         action result, another endpoint) can still arrive after it; one node's messages on a
         topic arrive in order, so what follows the first that shows the change comes after it.
         """
-        start = self.mark()[topic]
+        def from_the_change(new: list) -> list | None:
+            first = next((index for index, message in enumerate(new) if condition(message)),
+                         None)
+            if first is None or len(new) - first < count:
+                return None
+            return new[first:first + count]
+        return self._poll(topic, self.mark()[topic], from_the_change,
+                          f"{count} on {topic} from the change on")
+
+    def _poll(self, topic: str, start: int, pick, wanted: str) -> list:
+        """What ``pick`` returns from the messages on ``topic`` after the first ``start``,
+        once it returns anything but None."""
         deadline = time.monotonic() + TIMEOUT
         while True:
             messages, _ = self.probe.snapshot()
-            new = messages[topic][start:]
-            first = next((index for index, message in enumerate(new) if condition(message)),
-                         None)
-            if first is not None and len(new) - first >= count:
-                return new[first:first + count]
-            assert time.monotonic() < deadline, f"no {count} on {topic} from the change on"
+            picked = pick(messages[topic][start:])
+            if picked is not None:
+                return picked
+            assert time.monotonic() < deadline, f"no {wanted}"
             time.sleep(0.01)
 
 
