@@ -4,8 +4,10 @@ interrupted it, and otherwise lets the error through."""
 
 from __future__ import annotations
 
+import os
 import signal
 import time
+from collections import Counter
 
 import pytest
 import rclpy
@@ -16,6 +18,7 @@ from ctr_core.parameters import ParameterError
 from ctr_ros_util import create_counted_publisher, run_node
 from ctr_ros_util import node_main
 from ctr_ros_util.node_main import drop_half_built_rclpy_futures
+from ctr_ros_util.publishing import CountedPublisher
 
 
 class _PublishAfterShutdown(Node):
@@ -101,6 +104,51 @@ def test_a_node_says_how_many_messages_it_published_when_it_ends(capsys) -> None
     run_node(_PublishThreeThenStop, "test_node", args=[])
     assert capsys.readouterr().out == \
         "test_node: published: /ros_util_counted 3, /ros_util_silent 0\n"
+
+
+class _SendingPublisher:
+    """A publisher whose publish sends (``sent``), then runs ``after_send``."""
+
+    topic_name = "/ros_util_counted"
+
+    def __init__(self, after_send) -> None:
+        self.sent = 0
+        self.after_send = after_send
+
+    def publish(self, message) -> None:
+        self.sent += 1
+        self.after_send()
+
+
+def test_a_message_sent_as_a_ctrl_c_lands_is_counted() -> None:
+    # The signal arrives during the publish call; Python raises KeyboardInterrupt as that
+    # call returns, after the message went out (as a node's timer publishing when Ctrl-C
+    # comes, which a soak's bag check found one message short of the recorder's sequence).
+    def ctrl_c() -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        counts = Counter()
+        publisher = CountedPublisher(_SendingPublisher(ctrl_c), counts)
+        with pytest.raises(KeyboardInterrupt):
+            publisher.publish(Empty())
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if inherited is None else inherited)
+    assert publisher._publisher.sent == 1
+    assert counts == {"/ros_util_counted": 1}
+
+
+def test_a_publish_that_fails_is_not_counted() -> None:
+    class Failing(_SendingPublisher):
+        def publish(self, message) -> None:
+            raise RuntimeError("publisher's context is invalid")
+
+    counts = Counter()
+    CountedPublisher(_SendingPublisher(lambda: None), counts).publish(Empty())
+    with pytest.raises(RuntimeError, match="context is invalid"):
+        CountedPublisher(Failing(lambda: None), counts).publish(Empty())
+    assert counts == {"/ros_util_counted": 1}
 
 
 def test_an_error_that_hides_a_ctrl_c_ends_the_node_quietly() -> None:

@@ -20,8 +20,15 @@ class CountedPublisher:
         counts.setdefault(self._topic, 0)
 
     def publish(self, message) -> None:
-        self._publisher.publish(message)
+        # Counted first: a Ctrl-C that lands during the publish call raises KeyboardInterrupt
+        # as the call returns, after the message went out, and counting after the call would
+        # then miss it. An error of the publish itself (nothing sent) is taken back.
         self._counts[self._topic] += 1
+        try:
+            self._publisher.publish(message)
+        except Exception:
+            self._counts[self._topic] -= 1
+            raise
 
     def __getattr__(self, name: str):
         return getattr(self._publisher, name)
