@@ -46,8 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_ros_util.harness import (NodeProcess, TopicProbe, child_pids, executable, ros_env,
-                                  rss_kib)
+from ctr_ros_util.harness import (NodeProcess, TopicProbe, child_pids, executable,
+                                  joining_env, ros_env, rss_kib)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -314,7 +314,8 @@ def sample_for(duration: float, stack: NodeProcess, counters: Counters, pids: di
                 break
             if flood_s > 0 and flooder is None and time.monotonic() - started >= flood_start:
                 flooder = NodeProcess([sys.executable, __file__, "--flood-child",
-                                       "--flood-s", str(flood_s)], name="flood")
+                                       "--flood-s", str(flood_s)], name="flood",
+                                      **joining_env())
             if flooder is not None and flood_on is None and "flood: start" in flooder.output:
                 flood_on = time.monotonic()
             if flooder is not None and flood_off is None and (

@@ -74,6 +74,8 @@ RESERVATION_PORT_OFFSET = RTPS_DOMAIN_GAIN - 1
 DOMAIN_IDS = range(1, 101)  # above 101, a domain's ports reach Linux's ephemeral range
 
 _reservations: dict[int, socket.socket] = {}
+# Set by joining_env to the domain a child process is to join, held by its parent run.
+JOINED_DOMAIN_VARIABLE = "CTR_HARNESS_JOINED_ROS_DOMAIN"
 _session_domain: str | None = None
 
 
@@ -136,12 +138,24 @@ def _reserve_free_domain(preferred: str | None = None) -> str:
 def session_domain_id() -> str:
     """This run's ``ROS_DOMAIN_ID``, reserved on first use: the environment's if no other
     participant uses it, else a free one. It is written to ``os.environ`` too, so that every
-    process the run starts inherits it."""
+    process the run starts inherits it. A process started with :func:`joining_env` takes its
+    parent run's domain as it is: the parent holds it, and its nodes are what it is to meet."""
     global _session_domain
     if _session_domain is None:
-        _session_domain = _reserve_free_domain(os.environ.get("ROS_DOMAIN_ID"))
+        requested = os.environ.get("ROS_DOMAIN_ID")
+        if requested is not None and os.environ.get(JOINED_DOMAIN_VARIABLE) == requested:
+            _session_domain = requested
+        else:
+            _session_domain = _reserve_free_domain(requested)
         os.environ["ROS_DOMAIN_ID"] = _session_domain
     return _session_domain
+
+
+def joining_env() -> dict[str, str]:
+    """Environment entries for a child process of this run that uses this harness (a probe of
+    its own, such as the soak's goal flood) and must join this run's domain: without them it
+    is another run, and reserves a domain of its own."""
+    return {JOINED_DOMAIN_VARIABLE: session_domain_id()}
 
 
 def unused_domain_id() -> str:
