@@ -56,6 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGETS_HZ = {"/ctr/joint_delta": 100.0, "/ctr/joint_states": 100.0, "/ctr/status": 100.0}
 NODES = ("ctr_sim_node", "ctr_trajectory_node", "ctr_policy_node")
 FLOOD_RATE_HZ = 1000.0
+FLOOD_ACK_TIMEOUT_S = 60.0  # for the recorder to take the flood's last goals
 GOAL_GRACE_S = 0.1
 STALE_S = 1.0
 GOAL_QUEUE = 10_000  # the probe's goal subscription: 10 s of the 1 kHz flood
@@ -115,6 +116,7 @@ def flood(seconds: float) -> int:
     reader that lags loses none, and the recorder gets every goal even if its subscription
     matched after the first (a match count can include a subscriber of a node already gone)."""
     from geometry_msgs.msg import PointStamped
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = QoSProfile(depth=int(FLOOD_RATE_HZ * seconds) + 1,
@@ -140,6 +142,12 @@ def flood(seconds: float) -> int:
             if delay > 0:
                 time.sleep(delay)
         print(f"flood: sent {sent} goals in {time.monotonic() - started:.2f} s", flush=True)
+        # A reliable writer's unacknowledged goals go with its process: a recorder that lags
+        # the flood would lose its last seconds if this process ended now.
+        if not publisher.wait_for_all_acked(Duration(seconds=FLOOD_ACK_TIMEOUT_S)):
+            print(f"flood: goals still unacknowledged after {FLOOD_ACK_TIMEOUT_S} s", flush=True)
+            return 1
+        print("flood: every goal acknowledged", flush=True)
     return 0
 
 
