@@ -111,7 +111,7 @@ class _SendingPublisher:
 
     topic_name = "/ros_util_counted"
 
-    def __init__(self, after_send) -> None:
+    def __init__(self, after_send=lambda: None) -> None:
         self.sent = 0
         self.after_send = after_send
 
@@ -130,12 +130,12 @@ def test_a_message_sent_as_a_ctrl_c_lands_is_counted() -> None:
     inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         counts = Counter()
-        publisher = CountedPublisher(_SendingPublisher(ctrl_c), counts)
+        sending = _SendingPublisher(ctrl_c)
         with pytest.raises(KeyboardInterrupt):
-            publisher.publish(Empty())
+            CountedPublisher(sending, counts).publish(Empty())
     finally:
         signal.signal(signal.SIGINT, signal.SIG_DFL if inherited is None else inherited)
-    assert publisher._publisher.sent == 1
+    assert sending.sent == 1
     assert counts == {"/ros_util_counted": 1}
 
 
@@ -145,9 +145,9 @@ def test_a_publish_that_fails_is_not_counted() -> None:
             raise RuntimeError("publisher's context is invalid")
 
     counts = Counter()
-    CountedPublisher(_SendingPublisher(lambda: None), counts).publish(Empty())
+    CountedPublisher(_SendingPublisher(), counts).publish(Empty())
     with pytest.raises(RuntimeError, match="context is invalid"):
-        CountedPublisher(Failing(lambda: None), counts).publish(Empty())
+        CountedPublisher(Failing(), counts).publish(Empty())
     assert counts == {"/ros_util_counted": 1}
 
 
