@@ -17,7 +17,7 @@ from std_msgs.msg import Empty
 from ctr_core.parameters import ParameterError
 from ctr_ros_util import create_counted_publisher, run_node
 from ctr_ros_util import node_main
-from ctr_ros_util.node_main import drop_half_built_rclpy_futures
+from ctr_ros_util.node_main import drop_interrupted_destructor_reports
 from ctr_ros_util.publishing import CountedPublisher
 
 
@@ -191,7 +191,7 @@ def test_an_error_while_running_propagates() -> None:
     assert not rclpy.ok()  # shut down on the way out all the same
 
 
-def test_a_half_built_rclpy_task_is_not_reported_and_other_reports_are() -> None:
+def test_interrupted_destructors_are_not_reported_and_other_reports_are() -> None:
     import gc
     import sys
 
@@ -199,7 +199,7 @@ def test_a_half_built_rclpy_task_is_not_reported_and_other_reports_are() -> None
 
     reports = []
     previous = sys.unraisablehook
-    sys.unraisablehook = drop_half_built_rclpy_futures(reports.append)
+    sys.unraisablehook = drop_interrupted_destructor_reports(reports.append)
     try:
         # What a KeyboardInterrupt inside Task.__init__ leaves: no attributes at all.
         half_built = Task.__new__(Task)
@@ -209,13 +209,27 @@ def test_a_half_built_rclpy_task_is_not_reported_and_other_reports_are() -> None
         gc.collect()
         assert reports == []
 
+        class Interrupted:
+            def __del__(self) -> None:
+                raise KeyboardInterrupt  # Ctrl-C's Python half landing in a destructor
+
+        interrupted_object = Interrupted()
+        del interrupted_object
+        gc.collect()
+        assert reports == []
+
         class Broken:
             def __del__(self) -> None:
                 raise AttributeError("a real bug in a destructor")
 
-        broken = Broken()
-        del broken
+        class BrokenOtherwise:
+            def __del__(self) -> None:
+                raise RuntimeError("another real bug")
+
+        broken, broken_otherwise = Broken(), BrokenOtherwise()
+        del broken, broken_otherwise
         gc.collect()
-        assert len(reports) == 1 and "a real bug" in str(reports[0].exc_value)
+        assert sorted(str(report.exc_value) for report in reports) == [
+            "a real bug in a destructor", "another real bug"]
     finally:
         sys.unraisablehook = previous

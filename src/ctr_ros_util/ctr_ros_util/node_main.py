@@ -18,16 +18,22 @@ from ctr_core.parameters import ParameterError
 from ctr_ros_util.publishing import published_line
 
 
-def drop_half_built_rclpy_futures(previous: Callable) -> Callable:
-    """A ``sys.unraisablehook`` that drops one report and passes every other to ``previous``.
+def drop_interrupted_destructor_reports(previous: Callable) -> Callable:
+    """A ``sys.unraisablehook`` that drops two kinds of report and passes every other on.
 
-    The one: Ctrl-C's KeyboardInterrupt can land inside ``rclpy.task.Task.__init__`` before
-    ``Future.__init__`` has set ``_exception``; the half-built task's ``__del__`` then fails
-    with an AttributeError that Python prints as "Exception ignored ... Traceback" while the
-    node shuts down normally. That is the interrupted construction, not an error of the node.
+    Both are Ctrl-C landing where Python cannot raise it, while the node shuts down normally
+    (rclpy's C handler has already shut the context down):
+
+    - a KeyboardInterrupt inside any destructor (seen in ``rclpy.task.Task.__del__`` run by
+      the garbage collector during spin): Python cannot propagate it from ``__del__``, so it
+      prints it as "Exception ignored ... Traceback";
+    - an AttributeError from the ``__del__`` of an rclpy task that the KeyboardInterrupt
+      interrupted inside ``Task.__init__``, before ``Future.__init__`` had set ``_exception``.
     """
 
     def hook(unraisable) -> None:
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            return
         function = unraisable.object
         if (unraisable.exc_type is AttributeError
                 and getattr(function, "__module__", None) == "rclpy.task"
@@ -35,7 +41,7 @@ def drop_half_built_rclpy_futures(previous: Callable) -> Callable:
             return
         previous(unraisable)
 
-    hook.drops_half_built_rclpy_futures = True
+    hook.drops_interrupted_destructor_reports = True
     return hook
 
 
@@ -92,8 +98,8 @@ def run_node(node_class: type[Node], executable: str,
     :param executable: the name the error line starts with
     :param args: ROS arguments (``None``: ``sys.argv``)
     """
-    if not getattr(sys.unraisablehook, "drops_half_built_rclpy_futures", False):
-        sys.unraisablehook = drop_half_built_rclpy_futures(sys.unraisablehook)
+    if not getattr(sys.unraisablehook, "drops_interrupted_destructor_reports", False):
+        sys.unraisablehook = drop_interrupted_destructor_reports(sys.unraisablehook)
     with recording_interrupts() as interrupt:
         rclpy.init(args=args)
         # Bound before its __init__ runs, so that a node whose parameters fail is destroyed
