@@ -180,9 +180,11 @@ class InstallChecks:
             assert client.wait_for_server(timeout_sec=30)
             request = Reach.Goal(target=goal_message(reach_goal))
             request.timeout.sec = 30
-            handle = wait_future(client.send_goal_async(request))
+            # (Requests from the spin thread: rclpy 7.1's action client can lose the answer to
+            # one made from another thread; see TopicProbe.in_spin_thread.)
+            handle = wait_future(probe.in_spin_thread(client.send_goal_async, request))
             assert handle.accepted
-            answer = wait_future(handle.get_result_async())
+            answer = wait_future(probe.in_spin_thread(handle.get_result_async))
             assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.error_msg
             assert answer.result.success and answer.result.error <= 1e-3
             _wait_true_tip_within(probe, reach_goal, 1e-3, timeout=10)

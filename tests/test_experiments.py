@@ -122,6 +122,10 @@ def test_the_smoke_spec_runs_every_stage_and_writes_rows_with_provenance(
             chosen = min(selection["candidates"],
                          key=lambda item: (item["mean_error_mm"], item["step"]))
             assert chosen["step"] == selection["chosen_step"]
+            # Relative to the trial folder: the file reads the same where it was copied to.
+            assert selection["chosen_folder"] == chosen["folder"] == \
+                selection["chosen_summary"]["policy"] == \
+                f"fine_tune/snapshots/{selection['chosen_step']:09d}"
             actor = file_sha256(policy / "actor.safetensors")
             for row in mine:
                 assert len(row["commit"]) == 40 and row["dirty"] in ("True", "False")

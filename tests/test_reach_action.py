@@ -72,8 +72,18 @@ class Stack:
         self.after(mark, "/ctr/status", condition=lambda m: not m.has_goal)
 
     def send(self, goal: Reach.Goal, feedback: list | None = None):
+        """The goal's handle, once the server has answered (accepted or not)."""
         callback = None if feedback is None else (lambda m: feedback.append(m.feedback))
-        return wait_future(self.client.send_goal_async(goal, feedback_callback=callback))
+        return wait_future(self.probe.in_spin_thread(self.client.send_goal_async, goal,
+                                                     callback))
+
+    def result(self, handle):
+        """The goal's final status and result."""
+        return wait_future(self.probe.in_spin_thread(handle.get_result_async))
+
+    def cancel(self, handle):
+        """The server's answer to cancelling the goal."""
+        return wait_future(self.probe.in_spin_thread(handle.cancel_goal_async))
 
     def mark(self) -> dict[str, int]:
         """How many messages each topic has had so far: a point to wait from."""
@@ -124,7 +134,14 @@ def stack():
             TopicProbe("reach_probe") as probe:
         policy.wait_for("waiting for a goal", timeout=TIMEOUT)
         sim.wait_for("simulating", timeout=TIMEOUT)
-        yield Stack(probe, policy)
+        stack = Stack(probe, policy)
+        # A lockstep stack holds its first tick until the first goal, and publishes no status
+        # while it holds: one reach starts its clock, so that each test, run alone or after
+        # others, finds it running (with no goal once the reach is over).
+        stack.reset()
+        started = stack.result(stack.send(_reach_goal(_reachable_goal(17), timeout_s=30.0)))
+        assert started.status == GoalStatus.STATUS_SUCCEEDED, started.result.error_msg
+        yield stack
         assert policy.stop() == 0, policy.output
         assert sim.stop() == 0, sim.output
 
@@ -135,7 +152,7 @@ def test_a_reach_succeeds_within_its_tolerance_with_feedback(stack: Stack) -> No
     feedback: list = []
     handle = stack.send(_reach_goal(target, timeout_s=30.0), feedback)
     assert handle.accepted
-    answer = wait_future(handle.get_result_async())
+    answer = stack.result(handle)
     result = answer.result
     assert answer.status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
     assert result.success and result.error_code == Reach.Result.NONE
@@ -176,9 +193,9 @@ def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
     assert handle.accepted
     started = stack.mark()
     assert not _motionless(stack.after(started, "/ctr/joint_delta", count=5))
-    answer = wait_future(handle.cancel_goal_async())
+    answer = stack.cancel(handle)
     assert answer.goals_canceling, "the cancel request was refused"
-    final = wait_future(handle.get_result_async())
+    final = stack.result(handle)
     assert final.status == GoalStatus.STATUS_CANCELED
     assert not final.result.success and final.result.error_code == Reach.Result.CANCELED
     assert feedback
@@ -189,7 +206,7 @@ def test_cancelling_a_reach_stops_all_motion(stack: Stack) -> None:
 def test_a_reach_times_out(stack: Stack) -> None:
     stack.reset()
     handle = stack.send(_reach_goal(UNREACHABLE, timeout_s=0.5))
-    answer = wait_future(handle.get_result_async())
+    answer = stack.result(handle)
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.TIMEOUT
     assert "timed out" in answer.result.error_msg and answer.result.error > 0.05
@@ -200,7 +217,7 @@ def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> N
     first = stack.send(_reach_goal(UNREACHABLE))
     stack.after(stack.mark(), "/ctr/joint_delta", count=2)
     stack.goal_publisher.publish(goal_message(UNREACHABLE * 0.5))
-    answer = wait_future(first.get_result_async())
+    answer = stack.result(first)
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "/ctr/goal" in answer.result.error_msg
@@ -212,9 +229,9 @@ def test_a_topic_goal_or_a_new_reach_preempts_a_running_reach(stack: Stack) -> N
     second = stack.send(_reach_goal(UNREACHABLE))
     stack.after(stack.mark(), "/ctr/joint_delta", count=2)
     third = stack.send(_reach_goal(UNREACHABLE * 0.9))
-    answer = wait_future(second.get_result_async())
+    answer = stack.result(second)
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Reach.Result.PREEMPTED
     assert "new reach goal" in answer.result.error_msg
-    wait_future(third.cancel_goal_async())
-    assert wait_future(third.get_result_async()).status == GoalStatus.STATUS_CANCELED
+    stack.cancel(third)
+    assert stack.result(third).status == GoalStatus.STATUS_CANCELED

@@ -1,6 +1,6 @@
 """``ctr_ros_util.run_node``: the nodes' shared main() ends quietly when a callback fails
 because the context was shut down under it (Ctrl-C racing a publish) or because Ctrl-C
-interrupted it, and otherwise lets the error through."""
+interrupted it, and otherwise lets the error through; and the test harness's probe."""
 
 from __future__ import annotations
 
@@ -233,3 +233,16 @@ def test_interrupted_destructors_are_not_reported_and_other_reports_are() -> Non
             "a real bug in a destructor", "another real bug"]
     finally:
         sys.unraisablehook = previous
+
+
+def test_a_probe_runs_a_function_in_its_spin_thread_and_passes_its_error_on() -> None:
+    """What keeps an action client's requests from losing their answers (rclpy#1123)."""
+    import threading
+
+    from ctr_ros_util.harness import TopicProbe
+
+    with TopicProbe("spin_thread_probe") as probe:
+        assert probe.in_spin_thread(threading.get_ident) == probe._thread.ident
+        assert probe.in_spin_thread(sum, [1, 2, 3]) == 6
+        with pytest.raises(ValueError, match="invalid literal"):
+            probe.in_spin_thread(int, "not a number")

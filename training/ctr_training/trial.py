@@ -137,7 +137,9 @@ def train_stage(stage: TrainingStage, seed: int, steps: int | None, folder: Path
 def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
     """Evaluate every snapshot of the run in ``folder`` on the selection episodes (Table II's
     protocol, under the sensor noise the run trained with) and pick the lowest mean error
-    (the earliest of a tie); cached in ``selection.json`` beside the run."""
+    (the earliest of a tie); cached in ``selection.json`` beside the run, with each snapshot
+    folder relative to the trial folder (so that the file reads the same wherever the trial
+    ran, or was copied to)."""
     from ctr_training.evaluate import evaluate
 
     path = folder.parent / SELECT
@@ -156,11 +158,12 @@ def select_snapshot(folder: Path, spec: Spec, report: Report) -> dict[str, Any]:
     started = time.perf_counter()
     for snapshot in snapshots:
         summary = evaluate(snapshot, spec.selection_episodes, spec.selection_seed, noise)
-        candidates.append({"step": int(snapshot.name), "folder": str(snapshot),
+        relative = snapshot.relative_to(folder.parent).as_posix()
+        candidates.append({"step": int(snapshot.name), "folder": relative,
                            "mean_error_mm": summary["mean_error_mm"],
                            "success_rate": summary["success_rate"],
                            "summary": {key: value for key, value in summary.items()
-                                       if key != "failures"}})
+                                       if key != "failures"} | {"policy": relative}})
     chosen = min(candidates, key=lambda candidate: (candidate["mean_error_mm"],
                                                     candidate["step"]))
     selection = {"rule": "lowest mean error on the selection episodes (earliest on a tie)",
@@ -188,7 +191,7 @@ def export_policy(trial_folder: Path, selection: dict[str, Any], experiment: str
     target = trial_folder / POLICY
     if (target / METADATA_FILE).is_file():
         return target
-    source = Path(selection["chosen_folder"])
+    source = trial_folder / selection["chosen_folder"]  # (an absolute one stays as it is)
     metadata = json.loads((source / METADATA_FILE).read_text())
     metadata["provenance"] = {
         "commit": metadata["source"]["git_commit"],

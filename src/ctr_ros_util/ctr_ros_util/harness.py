@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -286,6 +287,18 @@ class TopicProbe:
                 if self.context.ok():
                     raise
                 return
+
+    def in_spin_thread(self, function: Callable, *args, timeout: float = 60.0):
+        """Call ``function(*args)`` in the probe's spin thread; return what it returns.
+
+        For the requests of an ``ActionClient`` of the probe's node (``send_goal_async``,
+        ``cancel_goal_async``, ``get_result_async``): rclpy 7.1 records a request's sequence
+        number only after sending it, and without a lock (ros2/rclpy#1123). An answer that the
+        spin thread takes in between is dropped ("Ignoring unexpected goal response") and the
+        request's future never completes. Made in the spin thread, the request is recorded
+        before that thread can take its answer.
+        """
+        return wait_future(self.executor.create_task(function, *args), timeout)
 
     def subscribe(self, topic: str, message_type, qos=10) -> None:
         with self._lock:
