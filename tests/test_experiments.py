@@ -17,7 +17,7 @@ from experiment_util import EXPERIMENTS, ROOT, SMOKE, experiment
 
 from ctr_core.provenance import file_sha256
 from ctr_training import report, runs
-from ctr_training.experiment import expected_stages
+from ctr_training.experiment import RESULTS, expected_stages, results_folder
 from ctr_training.spec import SpecError, load_spec, trial_id
 
 
@@ -66,6 +66,8 @@ def test_the_committed_specs_load_with_three_seeds_or_more() -> None:
      "evaluations: [{stage: circle, path: square}]\n", "path must be"),
     ("trials: [{config: training/configs/paper/ego_decay.yaml}]\n"
      "evaluations: [{stage: circle, path: circle, episodes: 3}]\n", "do not apply"),
+    ("trials: [{config: training/configs/paper/ego_decay.yaml}]\nresults: [a]\n",
+     "results: expected a folder path"),
 ])
 def test_a_malformed_spec_is_refused_with_the_key_named(tmp_path: Path, text: str,
                                                         message: str) -> None:
@@ -74,6 +76,18 @@ def test_a_malformed_spec_is_refused_with_the_key_named(tmp_path: Path, text: st
     path.write_text(text)
     with pytest.raises(SpecError, match=message):
         load_spec(path, root=ROOT)
+
+
+def test_the_smoke_spec_keeps_its_rows_out_of_the_committed_results(tmp_path: Path) -> None:
+    smoke = load_spec(SMOKE)
+    assert smoke.results == ROOT / "training" / "runs" / "experiments" / "smoke" / "results"
+    ignored = subprocess.run(["git", "check-ignore", "-q", str(smoke.results / "runs.csv")],
+                             cwd=ROOT)
+    assert ignored.returncode == 0, "the smoke rows' folder must be git-ignored"
+    # --results wins over the spec's folder, which wins over training/results.
+    assert results_folder(smoke, tmp_path) == tmp_path.resolve()
+    assert results_folder(smoke, None) == smoke.results
+    assert results_folder(load_spec(EXPERIMENTS / "paper.yaml"), None) == RESULTS.resolve()
 
 
 def test_a_spec_outside_the_repository_takes_config_paths_from_the_working_directory(

@@ -18,10 +18,10 @@ spec's figures).
 Trials write their run folders (checkpoints, logs, snapshots) under ``--out`` (default
 ``training/runs/experiments/<spec>``) on the node that runs them. What is kept comes back to
 this driver through Ray as it is ready, and the driver writes it under ``--results``
-(default ``training/results``): a row per (trial, stage, evaluation) appended to
-``runs.csv``, and per trial ``experiments/<spec>/<trial>/``: the training curves
-(``*_eval.csv``), ``selection.json`` and the exported policy (``policy/``, with its
-``provenance``).
+(default: the spec's ``results:``, else ``training/results``): a row per (trial, stage,
+evaluation) appended to ``runs.csv``, and per trial ``experiments/<spec>/<trial>/``: the
+training curves (``*_eval.csv``), ``selection.json`` and the exported policy (``policy/``,
+with its ``provenance``).
 
 Running a spec again skips the trials whose rows are all in ``runs.csv`` (for the config hash
 the trial trains with), and goes on with the others from where they were cut: finished
@@ -173,10 +173,17 @@ def _trial_task(spec: Spec, trial: Trial, seed: int, folder: str, steps: int | N
     return run_trial(spec, trial, seed, Path(folder), steps, threads, report)
 
 
+def results_folder(spec: Spec, option: Path | None) -> Path:
+    """Where a spec's rows and artifacts go: ``--results``, else the spec's ``results:``
+    (the smoke spec keeps its check's rows out of the committed record), else
+    ``training/results``."""
+    return (option or spec.results or RESULTS).resolve()
+
+
 def run(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     seeds = list(range(args.seeds)) if args.seeds else list(spec.seeds)
-    results = (args.results or RESULTS).resolve()
+    results = results_folder(spec, args.results)
     out = (args.out or REPOSITORY / "training" / "runs" / EXPERIMENTS / spec.name).resolve()
     recorder = Recorder(spec, results)
     done = finished_trials(spec, recorder.rows, seeds, args.steps)
@@ -271,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "training/runs/experiments/<spec>)")
     run_parser.add_argument("--results", type=Path,
                             help="where runs.csv and the trials' artifacts go "
-                                 "(default: training/results)")
+                                 "(default: the spec's results:, else training/results)")
     ship_parser = commands.add_parser(
         "ship", help="ship the seed of a trial that the selection rule picks, with its "
                      "release rows")
@@ -279,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     ship_parser.add_argument("trial", help="the spec's trial (e.g. ego_decay)")
     ship_parser.add_argument("--name", help="the shipped policy's name (default: the trial's)")
     ship_parser.add_argument("--results", type=Path,
-                             help="runs.csv and experiments/ (default: training/results)")
+                             help="runs.csv and experiments/ (default: the spec's "
+                                  "results:, else training/results)")
     ship_parser.add_argument("--policies", type=Path,
                              help="the shipped policies' folder (default: "
                                   "src/ctr_core/ctr_core/policies)")
@@ -303,7 +311,7 @@ def ship_command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> i
         if getattr(args, option) <= 0:
             parser.error(f"--{option.replace('_', '-')} must be positive")
     try:
-        ship(args.spec, args.trial, (args.results or RESULTS).resolve(),
+        ship(args.spec, args.trial, results_folder(load_spec(args.spec), args.results),
              (args.policies or SHIPPED_POLICIES).resolve(), args.name, args.episodes,
              args.regression_episodes)
     except (SpecError, ShipError, runs.RunsFileError) as error:

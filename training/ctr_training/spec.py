@@ -4,6 +4,7 @@ seeds, and the stages each trial goes through, validated on load.
 A spec (``training/experiments/NAME.yaml``)::
 
     name: shipped                       # default: the file's stem
+    results: training/results           # its rows and artifacts (the default); --results wins
     seeds: [0, 1, 2]                    # training seeds; each trial runs once per seed
     cpus_per_trial: 1                   # what each trial declares to Ray (its torch threads)
     snapshot_every: 25000               # snapshots of the last training stage, for select
@@ -94,6 +95,7 @@ class Spec:
     snapshot_every: int = 25_000
     cpus_per_trial: int = 1
     description: str = ""
+    results: Path | None = None  # None: the runner's default (training/results)
 
 
 def trial_id(trial: Trial, seed: int) -> str:
@@ -187,7 +189,8 @@ def load_spec(path: str | Path, root: Path | None = None) -> Spec:
     except (OSError, yaml.YAMLError) as error:
         raise SpecError(f"{path}: cannot read spec: {error}") from None
     data = _mapping(data, str(path), {"name", "description", "seeds", "cpus_per_trial",
-                                      "snapshot_every", "selection", "evaluations", "trials"})
+                                      "snapshot_every", "selection", "evaluations", "trials",
+                                      "results"})
     selection = _mapping(data.get("selection", {}), f"{path}: selection", {"seed", "episodes"})
     trials = data.get("trials")
     if not isinstance(trials, list) or not trials:
@@ -220,6 +223,9 @@ def load_spec(path: str | Path, root: Path | None = None) -> Spec:
     if not isinstance(name, str) or not name.replace("-", "_").isidentifier():
         raise SpecError(f"{path}: name must be a plain name, got {name!r}")
     seeds = _seeds(data.get("seeds", [0]), f"{path}: seeds")
+    results = data.get("results")
+    if results is not None and (not isinstance(results, str) or not results.strip()):
+        raise SpecError(f"{path}: results: expected a folder path, got {results!r}")
     return Spec(
         name=name, path=path, seeds=seeds, trials=tuple(parsed), evaluations=evaluations,
         selection_seed=_integer(selection.get("seed", 1000), f"{path}: selection: seed"),
@@ -228,4 +234,5 @@ def load_spec(path: str | Path, root: Path | None = None) -> Spec:
         snapshot_every=_integer(data.get("snapshot_every", 25_000), f"{path}: snapshot_every",
                                 1),
         cpus_per_trial=_integer(data.get("cpus_per_trial", 1), f"{path}: cpus_per_trial", 1),
-        description=str(data.get("description", "")))
+        description=str(data.get("description", "")),
+        results=None if results is None else root / results)

@@ -2,6 +2,9 @@
 # (through a local Ray instance, and through a cluster's address). Its figures say that the
 # pipeline works, not how well a policy reaches.
 name: smoke
+# A check's rows, not results: kept out of training/results (git-ignored here), so that a
+# smoke run leaves the committed page as `ctr-experiment report` regenerates it.
+results: training/runs/experiments/smoke/results
 seeds: [0, 1]
 cpus_per_trial: 1
 snapshot_every: 500
