@@ -337,15 +337,21 @@ def _reference_update(model, data) -> None:
     polyak_update(model.actor.parameters(), model.actor_target.parameters(), model.tau)
 
 
+@pytest.mark.parametrize("by_hand", [True, False], ids=["hand-written", "autograd"])
 @pytest.mark.parametrize("regularised", [True, False], ids=["l2-and-clip", "plain-ddpg"])
 def test_the_fused_gradient_step_is_the_ddpg_update_of_sb3s_modules(
-        smoke_run: Path, monkeypatch: pytest.MonkeyPatch, regularised: bool) -> None:
+        smoke_run: Path, monkeypatch: pytest.MonkeyPatch, regularised: bool,
+        by_hand: bool) -> None:
     from stable_baselines3.common.logger import configure
 
     fused, reference = _trained_model(smoke_run), _trained_model(smoke_run)
     for model in (fused, reference):
         model.set_logger(configure(None, []))
         model.action_l2, model.clip_target = (1.0, True) if regularised else (0.0, False)
+    # SB3's ReLU MLPs take the hand-written update; other networks are left to autograd.
+    assert fused._hand_written_update() is not None
+    if not by_hand:
+        monkeypatch.setattr(fused, "_hand_written_update", lambda: None)
     batch, envs = _fixed_transitions(fused.replay_buffer, 32, 2)
     for _ in range(3):  # three updates in a row: the optimiser states and targets move too
         for model in (fused, reference):
@@ -366,6 +372,51 @@ def test_the_fused_gradient_step_is_the_ddpg_update_of_sb3s_modules(
                 np.testing.assert_allclose(ours[key].detach().numpy(),
                                            theirs[key].detach().numpy(), atol=2e-6,
                                            err_msg=f"{name} {key}")
+
+
+def test_the_exploration_action_is_sb3s_on_the_runtimes_features(smoke_run: Path) -> None:
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    model = _trained_model(smoke_run)
+    buffer = model.replay_buffer
+    rows, envs = _fixed_transitions(buffer, 2, 3)
+    model._last_obs = {key: value[rows, envs] for key, value in buffer.observations.items()}
+    model.num_timesteps = 10_000
+    for noise in (None, NormalActionNoise(np.zeros(6), np.full(6, 0.2))):
+        np.random.seed(11)
+        ours = model._sample_action(1000, noise, n_envs=2)
+        np.random.seed(11)
+        theirs = OffPolicyAlgorithm._sample_action(model, 1000, noise, n_envs=2)
+        for mine, sb3 in zip(ours, theirs):  # the env's action, then the buffer's
+            assert mine.shape == sb3.shape == (2, 6)
+            np.testing.assert_allclose(mine, sb3, atol=1e-6)
+    # Before learning_starts, SB3's uniform warm-up actions.
+    model.num_timesteps = 10
+    np.random.seed(11)
+    model.action_space.seed(4)
+    ours = model._sample_action(1000, None, n_envs=2)
+    model.action_space.seed(4)
+    theirs = OffPolicyAlgorithm._sample_action(model, 1000, None, n_envs=2)
+    np.testing.assert_array_equal(ours[0], theirs[0])
+
+
+def test_only_sb3s_relu_mlps_are_updated_by_hand() -> None:
+    from torch import nn
+    from stable_baselines3.common.torch_layers import create_mlp
+
+    from ctr_core.mlp_update import plain_layers
+
+    actor = nn.Sequential(*create_mlp(13, 6, [128, 128], squash_output=True))
+    shape = plain_layers(actor)
+    assert shape is not None and shape.squashed
+    assert [layer.out_features for layer in shape.layers] == [128, 128, 6]
+    critic = plain_layers(nn.Sequential(*create_mlp(19, 1, [64])))
+    assert critic is not None and not critic.squashed and len(critic.layers) == 2
+    for other in (nn.Sequential(*create_mlp(19, 1, [64], activation_fn=nn.Tanh)),
+                  nn.Sequential(nn.Linear(4, 4), nn.ReLU()),
+                  nn.Linear(4, 1)):
+        assert plain_layers(other) is None
 
 
 CONFIGS = ROOT / "training" / "configs"

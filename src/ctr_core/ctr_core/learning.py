@@ -34,6 +34,7 @@ from stable_baselines3.td3.policies import MultiInputPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from ctr_core.evaluation import BackgroundEvaluation, evaluate_actor
+from ctr_core.mlp_update import HandWrittenUpdate, UpdateLosses, plain_layers
 from ctr_core.observation import (MEASUREMENT_OFFSET, OBSERVATION_SIZE, POLICY_INPUT_SIZE,
                                   InputScaling, policy_input)
 from ctr_core.reward import TOLERANCE_INDEX, sparse_reward
@@ -125,56 +126,99 @@ class HerDDPG(DDPG):
         else:
             self._gradient_steps_now(gradient_steps, batch_size)
 
+    def _sample_action(self, learning_starts: int, action_noise: ActionNoise | None = None,
+                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's exploration action (the actor's, plus noise, clipped to [-1, 1]; uniform before
+        ``learning_starts``), with the actor fed the eq. 5 features of
+        :func:`ctr_core.observation.policy_input` (the runtime's own) instead of SB3's
+        ``predict``: its tensor conversions, checks and the rescaling there and back cost
+        about a tenth of a training step."""
+        if (self.num_timesteps < learning_starts or not isinstance(self.action_space, spaces.Box)
+                or not isinstance(self.actor.features_extractor, GoalErrorExtractor)):
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        features = policy_input(self._last_obs, extractor_scaling(self.actor.features_extractor))
+        with th.no_grad():
+            scaled_action = self.actor.mu(th.from_numpy(features.astype(np.float32))).numpy()
+        if action_noise is not None:
+            scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
+        return self.policy.unscale_action(scaled_action), scaled_action
+
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_pending_gradient_steps"]
+        return [*super()._excluded_save_params(), "_pending_gradient_steps", "_hand_written"]
 
     def _gradient_steps_now(self, gradient_steps: int, batch_size: int) -> None:
         """SB3 DDPG's updates (critic, then actor on the updated critic, then the targets) on
         plain MLPs fed the replay buffer's eq. 5 features, so that nothing but the networks'
-        own layers runs in torch. The actor loss's backward stops at the actor's weights (the
-        critic's weight gradients it would add are never used)."""
+        own layers runs in torch: by :class:`ctr_core.mlp_update.HandWrittenUpdate` when the
+        networks are SB3's ReLU MLPs, else by autograd."""
         if self._vec_normalize_env is not None:
             raise ValueError("HerDDPG trains on unnormalised goal observations: "
                              "VecNormalize is not supported")
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         scaling = extractor_scaling(self.actor.features_extractor)
-        actor, critic = self.actor.mu, self.critic.q_networks[0]
-        actor_target, critic_target = self.actor_target.mu, self.critic_target.q_networks[0]
+        update = self._hand_written_update() or self._autograd_update
         actor_parameters = list(self.actor.parameters())
         critic_parameters = list(self.critic.parameters())
         actor_target_parameters = list(self.actor_target.parameters())
         critic_target_parameters = list(self.critic_target.parameters())
-        lowest = -1.0 / (1.0 - self.gamma)
         actor_losses, critic_losses = [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
             batch = self.replay_buffer.sample_training_batch(batch_size, scaling)
-            with th.no_grad():
-                next_actions = actor_target(batch.next_features)
-                next_q = critic_target(th.cat([batch.next_features, next_actions], dim=1))
-                target = batch.rewards + (1 - batch.dones) * self.gamma * next_q
-                if self.clip_target:
-                    target = target.clamp(lowest, 0.0)
-            current_q = critic(th.cat([batch.features, batch.actions], dim=1))
-            critic_loss = F.mse_loss(current_q, target)
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward(inputs=critic_parameters)
-            self.critic.optimizer.step()
-
-            actions = actor(batch.features)
-            actor_loss = (-critic(th.cat([batch.features, actions], dim=1)).mean()
-                          + self.action_l2 * actions.pow(2).mean())
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward(inputs=actor_parameters)
-            self.actor.optimizer.step()
-            critic_losses.append(critic_loss.detach())
-            actor_losses.append(actor_loss.detach())
+            losses = update(batch, self.gamma, self.critic.optimizer, self.actor.optimizer)
+            critic_losses.append(losses.critic.detach())
+            actor_losses.append(losses.actor.detach())
             with th.no_grad():
                 th._foreach_lerp_(critic_target_parameters, critic_parameters, self.tau)
                 th._foreach_lerp_(actor_target_parameters, actor_parameters, self.tau)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_loss", float(th.stack(actor_losses).mean()))
         self.logger.record("train/critic_loss", float(th.stack(critic_losses).mean()))
+
+    def _hand_written_update(self) -> HandWrittenUpdate | None:
+        """The update with the backward pass written out, if all four networks are plain MLPs
+        (:func:`ctr_core.mlp_update.plain_layers`); None otherwise."""
+        networks = [plain_layers(network) for network in (
+            self.actor.mu, self.critic.q_networks[0], self.actor_target.mu,
+            self.critic_target.q_networks[0])]
+        if len(self.critic.q_networks) != 1 or any(network is None for network in networks):
+            return None
+        cached = getattr(self, "_hand_written", None)
+        if cached is None or [cached.actor, cached.critic, cached.actor_target,
+                              cached.critic_target] != networks \
+                or (cached.action_l2, cached.clip_target) != (self.action_l2,
+                                                              self.clip_target):
+            cached = HandWrittenUpdate(*networks, self.action_l2, self.clip_target)
+            self._hand_written = cached
+        return cached
+
+    def _autograd_update(self, batch: TrainingBatch, gamma: float,
+                         critic_optimizer: th.optim.Optimizer,
+                         actor_optimizer: th.optim.Optimizer) -> UpdateLosses:
+        """:class:`ctr_core.mlp_update.HandWrittenUpdate`'s update by autograd, for networks of
+        any shape. The actor loss's backward stops at the actor's weights (the critic's weight
+        gradients it would add are never used)."""
+        actor, critic = self.actor.mu, self.critic.q_networks[0]
+        actor_target, critic_target = self.actor_target.mu, self.critic_target.q_networks[0]
+        with th.no_grad():
+            next_actions = actor_target(batch.next_features)
+            next_q = critic_target(th.cat([batch.next_features, next_actions], dim=1))
+            target = batch.rewards + (1 - batch.dones) * gamma * next_q
+            if self.clip_target:
+                target = target.clamp(-1.0 / (1.0 - gamma), 0.0)
+        current_q = critic(th.cat([batch.features, batch.actions], dim=1))
+        critic_loss = F.mse_loss(current_q, target)
+        critic_optimizer.zero_grad()
+        critic_loss.backward(inputs=list(self.critic.parameters()))
+        critic_optimizer.step()
+
+        actions = actor(batch.features)
+        actor_loss = (-critic(th.cat([batch.features, actions], dim=1)).mean()
+                      + self.action_l2 * actions.pow(2).mean())
+        actor_optimizer.zero_grad()
+        actor_loss.backward(inputs=list(self.actor.parameters()))
+        actor_optimizer.step()
+        return UpdateLosses(critic_loss, actor_loss)
 
 
 class GoalPolicy(MultiInputPolicy):
