@@ -3,7 +3,7 @@ commit's, with one trial and with several trials at once, all in the same run.
 
     .venv/bin/python benchmarks/bench_training.py [--config training/configs/paper/ego_decay.yaml]
         [--steps 500000] [--trials 1 2] [--baseline REV | --no-baseline] [--bound-only]
-        [--update-threads 1 2] [--full-buffer] [--checkpoint RUN]
+        [--update-threads 1 2] [--full-buffer] [--checkpoint RUN] [--repeats N]
 
 It first times what bounds the speed on this machine: one 256 x 128 x 128 matrix product (the
 gradient step's largest, some twenty per step) and one whole DDPG + HER update of the config
@@ -19,7 +19,9 @@ Each (code, trials) case starts
 ``trials`` runs of the config together (seeds 0, 1, ...), each one process with one torch
 thread, into a temporary folder, evaluations and checkpoints at the config's cadence, as
 ``ctr-train`` runs them. The figures are each run's ``summary.json``
-``steps_per_s`` and their sum. The baseline is ``--baseline``'s commit checked out into a
+``steps_per_s`` and their sum. ``--repeats N`` runs every case N times, the codes taking
+turns, so that a drift in the machine's speed falls on both; the ratio is of the sums over
+the repeats. The baseline is ``--baseline``'s commit checked out into a
 temporary git worktree (its kernels compiled first, not timed), run with its own code. A full
 run (the default 500,000 steps) is what the target is stated for: later phases reset more
 often and the evaluations add up. Run it on an otherwise idle machine.
@@ -212,12 +214,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, metavar="RUN",
                         help="time the update of a training run's last checkpoint too (its "
                              "trained networks, optimizer state and replay buffer)")
+    parser.add_argument("--repeats", type=int, default=1, metavar="N",
+                        help="run every case N times, the codes taking turns (default 1)")
     parser.add_argument("--full-buffer", action="store_true",
                         help="time the update again on a replay buffer filled to its "
                              "capacity, as late in a whole run")
     args = parser.parse_args(argv)
-    if args.steps <= 0 or min(args.trials) <= 0 or min(args.update_threads) <= 0:
-        parser.error("--steps, --trials and --update-threads must be positive")
+    if (args.steps <= 0 or min(args.trials) <= 0 or min(args.update_threads) <= 0
+            or args.repeats <= 0):
+        parser.error("--steps, --trials, --update-threads and --repeats must be positive")
     config = args.config.resolve()
     product = matmul_ms()
     print(f"one 256 x 128 x 128 float32 product, one thread: {product:.3f} ms "
@@ -248,18 +253,20 @@ def main(argv: list[str] | None = None) -> int:
             trees = {f"baseline {args.baseline}": baseline_tree(args.baseline, scratch),
                      **trees}
         try:
-            rates = {}
-            for label, tree in trees.items():
+            rates: dict[tuple[str, int], float] = {}
+            for repeat in range(args.repeats):
                 for trials in args.trials:
-                    started = time.perf_counter()
-                    summaries = run_case(tree, config, args.steps, trials,
-                                         scratch / f"{label.split()[0]}-{trials}")
-                    each = [summary["steps_per_s"] for summary in summaries]
-                    rates[label, trials] = sum(each)
-                    print(f"{label:>18}, {trials} trial(s): {sum(each):6.1f} env steps/s in all"
-                          f" (each: {', '.join(f'{rate:.1f}' for rate in each)}); "
-                          f"{args.steps} steps per trial in {time.perf_counter() - started:.0f}"
-                          f" s", flush=True)
+                    for label, tree in trees.items():
+                        started = time.perf_counter()
+                        summaries = run_case(tree, config, args.steps, trials,
+                                             scratch / f"{label.split()[0]}-{trials}-{repeat}")
+                        each = [summary["steps_per_s"] for summary in summaries]
+                        rates[label, trials] = rates.get((label, trials), 0.0) + sum(each)
+                        print(f"{label:>18}, {trials} trial(s), run {repeat + 1}: "
+                              f"{sum(each):6.1f} env steps/s in all"
+                              f" (each: {', '.join(f'{rate:.1f}' for rate in each)}); "
+                              f"{args.steps} steps per trial in "
+                              f"{time.perf_counter() - started:.0f} s", flush=True)
         finally:
             if not args.no_baseline:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
