@@ -75,14 +75,15 @@ TRAINING_ONLY_DEPENDENCIES = {
 }
 
 # The ctr_core modules that import the training stack, directly or through another of these
-# at module level: the gymnasium environment, its goal-sampling wrappers, its roll-outs and
-# the DDPG training. Their imports are kept out of ctr_core's manifest, so only training/ and
-# the tests may use them.
+# at module level: the gymnasium environment, its goal-sampling wrappers, its roll-outs, the
+# DDPG training and its written-out update. Their imports are kept out of ctr_core's
+# manifest, so only training/ and the tests may use them.
 TRAINING_ONLY_CTR_CORE_MODULES = frozenset({
     "ctr_core.env",
     "ctr_core.evaluation",
     "ctr_core.goal_sampling",
     "ctr_core.learning",
+    "ctr_core.mlp_update",
 })
 
 # (package, declared key) -> why it is declared although no Python file imports it.
