@@ -165,7 +165,8 @@ class HerDDPG(DDPG):
         for _ in range(gradient_steps):
             self._n_updates += 1
             batch = self.replay_buffer.sample_training_batch(batch_size, scaling)
-            losses = update(batch, self.gamma, self.critic.optimizer, self.actor.optimizer)
+            losses = update(batch, self.gamma, self.action_l2, self.clip_target,
+                            self.critic.optimizer, self.actor.optimizer)
             critic_losses.append(losses.critic.detach())
             actor_losses.append(losses.actor.detach())
             with th.no_grad():
@@ -178,22 +179,18 @@ class HerDDPG(DDPG):
     def _hand_written_update(self) -> HandWrittenUpdate | None:
         """The update with the backward pass written out, if all four networks are plain MLPs
         (:func:`ctr_core.mlp_update.plain_layers`); None otherwise."""
-        networks = [plain_layers(network) for network in (
+        networks = tuple(plain_layers(network) for network in (
             self.actor.mu, self.critic.q_networks[0], self.actor_target.mu,
-            self.critic_target.q_networks[0])]
-        if len(self.critic.q_networks) != 1 or any(network is None for network in networks):
+            self.critic_target.q_networks[0]))
+        if len(self.critic.q_networks) != 1 or None in networks:
             return None
         cached = getattr(self, "_hand_written", None)
-        if cached is None or [cached.actor, cached.critic, cached.actor_target,
-                              cached.critic_target] != networks \
-                or (cached.action_l2, cached.clip_target) != (self.action_l2,
-                                                              self.clip_target):
-            cached = HandWrittenUpdate(*networks, self.action_l2, self.clip_target)
-            self._hand_written = cached
+        if cached is None or cached.networks != networks:  # its buffers outlive one call
+            cached = self._hand_written = HandWrittenUpdate(*networks)
         return cached
 
-    def _autograd_update(self, batch: TrainingBatch, gamma: float,
-                         critic_optimizer: th.optim.Optimizer,
+    def _autograd_update(self, batch: TrainingBatch, gamma: float, action_l2: float,
+                         clip_target: bool, critic_optimizer: th.optim.Optimizer,
                          actor_optimizer: th.optim.Optimizer) -> UpdateLosses:
         """:class:`ctr_core.mlp_update.HandWrittenUpdate`'s update by autograd, for networks of
         any shape. The actor loss's backward stops at the actor's weights (the critic's weight
@@ -204,7 +201,7 @@ class HerDDPG(DDPG):
             next_actions = actor_target(batch.next_features)
             next_q = critic_target(th.cat([batch.next_features, next_actions], dim=1))
             target = batch.rewards + (1 - batch.dones) * gamma * next_q
-            if self.clip_target:
+            if clip_target:
                 target = target.clamp(-1.0 / (1.0 - gamma), 0.0)
         current_q = critic(th.cat([batch.features, batch.actions], dim=1))
         critic_loss = F.mse_loss(current_q, target)
@@ -214,7 +211,7 @@ class HerDDPG(DDPG):
 
         actions = actor(batch.features)
         actor_loss = (-critic(th.cat([batch.features, actions], dim=1)).mean()
-                      + self.action_l2 * actions.pow(2).mean())
+                      + action_l2 * actions.pow(2).mean())
         actor_optimizer.zero_grad()
         actor_loss.backward(inputs=list(self.actor.parameters()))
         actor_optimizer.step()

@@ -118,26 +118,29 @@ class HandWrittenUpdate:
 
     :param actor, critic, actor_target, critic_target: the networks (``mu`` and
         ``q_networks[0]``), taking eq. 5 features (and, the critics, the action after them)
-    :param action_l2: weight of the mean squared action in the actor loss
-    :param clip_target: clip TD targets to [-1 / (1 - gamma), 0]
     """
 
     def __init__(self, actor: PlainMlp, critic: PlainMlp, actor_target: PlainMlp,
-                 critic_target: PlainMlp, action_l2: float, clip_target: bool) -> None:
-        self.actor, self.critic = actor, critic
-        self.actor_target, self.critic_target = actor_target, critic_target
-        self.action_l2, self.clip_target = float(action_l2), bool(clip_target)
+                 critic_target: PlainMlp) -> None:
+        self.networks = (actor, critic, actor_target, critic_target)
         self._rows = -1
 
     def _buffers(self, rows: int) -> None:
         if rows != self._rows:
-            self._actor_pass, self._critic_pass = _Pass(self.actor, rows), _Pass(self.critic, rows)
+            actor, critic = self.networks[:2]
+            self._actor_pass, self._critic_pass = _Pass(actor, rows), _Pass(critic, rows)
             self._rows = rows
 
-    def __call__(self, batch, gamma: float, critic_optimizer: th.optim.Optimizer,
+    def __call__(self, batch, gamma: float, action_l2: float, clip_target: bool,
+                 critic_optimizer: th.optim.Optimizer,
                  actor_optimizer: th.optim.Optimizer) -> UpdateLosses:
         """Update the critic and the actor on ``batch`` (a ``TrainingBatch``) and step their
-        optimisers; the losses before the steps. The targets are left to the caller."""
+        optimisers; the losses before the steps. The targets are left to the caller.
+
+        :param action_l2: weight of the mean squared action in the actor loss
+        :param clip_target: clip TD targets to [-1 / (1 - gamma), 0]
+        """
+        actor, critic, actor_target, critic_target = self.networks
         with th.no_grad():
             rows, features = batch.features.shape
             self._buffers(rows)
@@ -146,29 +149,28 @@ class HandWrittenUpdate:
 
             actor_pass.inputs.copy_(batch.next_features)
             critic_pass.inputs[:, :features] = batch.next_features
-            critic_pass.inputs[:, actions] = actor_pass.forward(self.actor_target)
-            next_q = critic_pass.forward(self.critic_target)
+            critic_pass.inputs[:, actions] = actor_pass.forward(actor_target)
+            next_q = critic_pass.forward(critic_target)
             target = batch.rewards + (1 - batch.dones) * gamma * next_q
-            if self.clip_target:
+            if clip_target:
                 target.clamp_(-1.0 / (1.0 - gamma), 0.0)
 
             critic_pass.inputs[:, :features] = batch.features
             critic_pass.inputs[:, actions] = batch.actions
-            error = critic_pass.forward(self.critic) - target
+            error = critic_pass.forward(critic) - target
             critic_loss = error.pow(2).mean()
-            critic_pass.backward(self.critic, error.mul_(2.0 / error.numel()))
+            critic_pass.backward(critic, error.mul_(2.0 / error.numel()))
             critic_optimizer.step()
 
             actor_pass.inputs.copy_(batch.features)
-            policy_actions = actor_pass.forward(self.actor)
+            policy_actions = actor_pass.forward(actor)
             critic_pass.inputs[:, actions] = policy_actions
-            q = critic_pass.forward(self.critic)
-            actor_loss = -q.mean() + self.action_l2 * policy_actions.pow(2).mean()
+            q = critic_pass.forward(critic)
+            actor_loss = -q.mean() + action_l2 * policy_actions.pow(2).mean()
             action_gradient = critic_pass.backward(
-                self.critic, th.full_like(q, -1.0 / q.numel()), weights=False,
+                critic, th.full_like(q, -1.0 / q.numel()), weights=False,
                 input_columns=actions)
-            action_gradient.add_(policy_actions, alpha=2.0 * self.action_l2
-                                 / policy_actions.numel())
-            actor_pass.backward(self.actor, action_gradient)
+            action_gradient.add_(policy_actions, alpha=2.0 * action_l2 / policy_actions.numel())
+            actor_pass.backward(actor, action_gradient)
             actor_optimizer.step()
         return UpdateLosses(critic_loss, actor_loss)
